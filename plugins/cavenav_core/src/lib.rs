@@ -1,0 +1,28 @@
+//! Shared vocabulary of cavenav: the components every plugin reads and writes, the system sets
+//! that order a tick, the messages raised between plugins, the settings loaded from presets, and
+//! the seed streams that make every run reproducible.
+//!
+//! This crate has few dependencies on purpose: a third-party sensor or driver plugin depends on
+//! it (and on `bevy_ecs`/`bevy_app`) and nothing else.
+
+mod components;
+mod map;
+mod messages;
+mod plugin;
+mod seeds;
+mod settings;
+
+pub use components::*;
+pub use map::{CaveMap, Cell, MapError};
+pub use messages::{EpisodeEnded, Outcome};
+pub use plugin::{CorePlugin, SimTick, TickSystems};
+pub use seeds::{derive_seed, episode_rng, SeedStream};
+pub use settings::*;
+
+/// The usual imports for writing a cavenav plugin.
+pub mod prelude {
+    pub use crate::{
+        Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, Environment, Episode,
+        EpisodeEnded, Goal, InEnv, Lidar, Outcome, Pose, Preset, SimTick, TickSystems,
+    };
+}

@@ -1,0 +1,366 @@
+//! Settings: serde structs loaded from a TOML preset (`assets/presets/*.toml`) and inserted as
+//! resources. Every field has the `paper` value as its default, so `Preset::default()` is the
+//! authors' simulator.
+//!
+//! Units: lengths in cells (the authors' 10 px), angles in degrees.
+
+use bevy_ecs::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A preset could not be read or makes no sense.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    /// The file could not be read.
+    #[error("cannot read preset {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or has an unknown key or a wrong type.
+    #[error("preset {path} is not valid: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What the TOML parser said (names the key).
+        message: String,
+    },
+    /// A value is out of its range.
+    #[error("preset {path}: `{key}` = {value} is impossible: {why}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// The dotted key.
+        key: &'static str,
+        /// The value, printed.
+        value: String,
+        /// The allowed range.
+        why: &'static str,
+    },
+}
+
+/// The whole set of settings of a run: the contents of one preset file.
+#[derive(Resource, Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Preset {
+    /// Name of the preset (for reports and dataset metadata).
+    pub name: String,
+    /// Map size and generators.
+    pub world: WorldSettings,
+    /// The paper's "winding" generator.
+    pub winding: WindingSettings,
+    /// The cellular-automata cave generator.
+    pub caves: CavesSettings,
+    /// Agent kinematics and body.
+    pub agent: AgentSettings,
+    /// The LiDAR.
+    pub lidar: LidarSettings,
+    /// The camera.
+    pub camera: CameraSettings,
+    /// Episode limits and judging.
+    pub episode: EpisodeSettings,
+}
+
+/// Map size shared by the generators.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldSettings {
+    /// Columns (the authors: 80).
+    pub width: u32,
+    /// Rows (the authors: 60).
+    pub height: u32,
+}
+
+impl Default for WorldSettings {
+    fn default() -> Self {
+        Self { width: 80, height: 60 }
+    }
+}
+
+/// The authors' "winding" generator: a self-avoiding walk on a lattice, widened.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindingSettings {
+    /// Distance between walk nodes, in cells (the authors: 11; 9..=20 allowed).
+    pub hallway_length: u32,
+    /// Every carved cell clears a square of this half-width (the authors: 4, so corridors 9 wide).
+    pub half_width: u32,
+    /// Nodes stay within `[margin, width - margin) x [margin, height - margin)` (the authors: 5).
+    pub margin: u32,
+}
+
+impl Default for WindingSettings {
+    fn default() -> Self {
+        Self { hallway_length: 11, half_width: 4, margin: 5 }
+    }
+}
+
+/// Cellular-automata caves joined into one connected space (beyond the paper).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CavesSettings {
+    /// Probability that a cell starts as wall.
+    pub fill: f32,
+    /// Smoothing passes of the 4-5 rule.
+    pub smoothing: u32,
+    /// Width of the tunnels that join separate regions, in cells.
+    pub tunnel_width: u32,
+    /// Free regions smaller than this many cells are filled in.
+    pub min_region: u32,
+    /// Cells of clearance walls keep from the agent's start.
+    pub start_clearance: u32,
+    /// Step limit of an episode on a cave map (an explorer must search, so more than winding).
+    pub max_steps: u32,
+}
+
+impl Default for CavesSettings {
+    fn default() -> Self {
+        Self {
+            fill: 0.45,
+            smoothing: 5,
+            tunnel_width: 5,
+            min_region: 60,
+            start_clearance: 2,
+            max_steps: 6000,
+        }
+    }
+}
+
+/// Agent kinematics and body.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentSettings {
+    /// Distance of one forward step, in cells (the authors: 1 px = 0.1 cell).
+    pub forward_step: f32,
+    /// Turn per left/right step, in degrees (the authors: 5).
+    pub turn_step_deg: f32,
+    /// Radius of the body, in cells (the authors' probe circle: 10 px = 1 cell).
+    pub radius: f32,
+}
+
+impl Default for AgentSettings {
+    fn default() -> Self {
+        Self { forward_step: 0.1, turn_step_deg: 5.0, radius: 1.0 }
+    }
+}
+
+/// The LiDAR: a fan of rays in the agent's plane.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarSettings {
+    /// Number of rays (the authors: 20).
+    pub rays: u32,
+    /// Angle from the leftmost to the rightmost ray, in degrees (the authors: 180).
+    pub fov_deg: f32,
+    /// Max range in cells; a ray with no hit reads this (the authors: 12.4).
+    pub max_range: f32,
+    /// The network sees `range / normaliser` (the authors: 13.3, i.e. 133 px).
+    pub normaliser: f32,
+}
+
+impl Default for LidarSettings {
+    fn default() -> Self {
+        Self { rays: 20, fov_deg: 180.0, max_range: 12.4, normaliser: 13.3 }
+    }
+}
+
+/// The ray-cast first-person camera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSettings {
+    /// Image width: one ray per column (the authors: 64).
+    pub width: u32,
+    /// Image height (the authors: 64).
+    pub height: u32,
+    /// Horizontal field of view in degrees (the authors: 120).
+    pub fov_deg: f32,
+    /// Max range of the camera rays, in cells (the authors: 12.4).
+    pub max_range: f32,
+    /// Wall slice height in rows is `wall_scale / perpendicular distance in cells`
+    /// (the authors: 868 / distance in px, so 86.8).
+    pub wall_scale: f32,
+    /// Grey value of the background at the top and bottom rows (the authors: 100).
+    pub background_edge: f32,
+    /// Rows over which the background fades to black (the authors: 28).
+    pub background_rows: u32,
+}
+
+impl Default for CameraSettings {
+    fn default() -> Self {
+        Self {
+            width: 64,
+            height: 64,
+            fov_deg: 120.0,
+            max_range: 12.4,
+            wall_scale: 86.8,
+            background_edge: 100.0,
+            background_rows: 28,
+        }
+    }
+}
+
+/// Episode limits and judging.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EpisodeSettings {
+    /// Step limit on winding and fixed maps (the authors: 2000).
+    pub max_steps: u32,
+    /// A timeout counts as oscillating when the last this-many actions alternate left/right.
+    pub oscillation_window: u32,
+    /// Simulation rate of interactive sessions, ticks per second (the authors: 20).
+    pub tick_hz: f32,
+}
+
+impl Default for EpisodeSettings {
+    fn default() -> Self {
+        Self { max_steps: 2000, oscillation_window: 8, tick_hz: 20.0 }
+    }
+}
+
+impl Preset {
+    /// The authors' simulator.
+    pub fn paper() -> Self {
+        Self { name: "paper".into(), ..Self::default() }
+    }
+
+    /// Parses a preset from TOML text; `path` names the source in errors.
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, SettingsError> {
+        let preset: Preset = toml::from_str(text)
+            .map_err(|e| SettingsError::Parse { path: path.into(), message: e.to_string() })?;
+        preset.validate(path)?;
+        Ok(preset)
+    }
+
+    /// Reads and checks a preset file.
+    pub fn load(path: &Path) -> Result<Self, SettingsError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| SettingsError::Io { path: shown.clone(), source })?;
+        let mut preset = Self::from_toml(&text, &shown)?;
+        if preset.name.is_empty() {
+            preset.name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        }
+        Ok(preset)
+    }
+
+    /// Checks every value against its range.
+    pub fn validate(&self, path: &str) -> Result<(), SettingsError> {
+        let bad = |key: &'static str, value: String, why: &'static str| {
+            Err(SettingsError::Invalid { path: path.into(), key, value, why })
+        };
+        let w = &self.world;
+        if !(16..=4096).contains(&w.width) {
+            return bad("world.width", w.width.to_string(), "must be 16..=4096");
+        }
+        if !(16..=4096).contains(&w.height) {
+            return bad("world.height", w.height.to_string(), "must be 16..=4096");
+        }
+        let wi = &self.winding;
+        if !(3..=64).contains(&wi.hallway_length) {
+            return bad("winding.hallway_length", wi.hallway_length.to_string(), "must be 3..=64");
+        }
+        if wi.half_width * 2 + 1 >= wi.hallway_length + wi.half_width * 2 + 1 || wi.half_width == 0 {
+            return bad("winding.half_width", wi.half_width.to_string(), "must be at least 1");
+        }
+        if wi.margin <= wi.half_width || wi.margin * 2 + 1 >= w.width.min(w.height) {
+            return bad(
+                "winding.margin",
+                wi.margin.to_string(),
+                "must exceed half_width and leave room inside the map",
+            );
+        }
+        let c = &self.caves;
+        if !(0.0..1.0).contains(&c.fill) {
+            return bad("caves.fill", c.fill.to_string(), "must be in [0, 1)");
+        }
+        if c.tunnel_width == 0 {
+            return bad("caves.tunnel_width", "0".into(), "must be at least 1");
+        }
+        if c.max_steps == 0 {
+            return bad("caves.max_steps", "0".into(), "must be at least 1");
+        }
+        let a = &self.agent;
+        if !(a.forward_step > 0.0 && a.forward_step < 1.0) {
+            return bad("agent.forward_step", a.forward_step.to_string(), "must be in (0, 1) cells");
+        }
+        if !(a.turn_step_deg > 0.0 && a.turn_step_deg <= 90.0) {
+            return bad("agent.turn_step_deg", a.turn_step_deg.to_string(), "must be in (0, 90]");
+        }
+        if !(a.radius > 0.0 && a.radius < 8.0) {
+            return bad("agent.radius", a.radius.to_string(), "must be in (0, 8) cells");
+        }
+        let l = &self.lidar;
+        if !(1..=1024).contains(&l.rays) {
+            return bad("lidar.rays", l.rays.to_string(), "must be 1..=1024");
+        }
+        if !(l.fov_deg >= 0.0 && l.fov_deg <= 360.0) {
+            return bad("lidar.fov_deg", l.fov_deg.to_string(), "must be in [0, 360]");
+        }
+        if !(l.max_range > 0.0 && l.max_range.is_finite()) {
+            return bad("lidar.max_range", l.max_range.to_string(), "must be positive");
+        }
+        if !(l.normaliser > 0.0 && l.normaliser.is_finite()) {
+            return bad("lidar.normaliser", l.normaliser.to_string(), "must be positive");
+        }
+        let cam = &self.camera;
+        if !(1..=1024).contains(&cam.width) || !(2..=1024).contains(&cam.height) {
+            return bad(
+                "camera.width",
+                format!("{}x{}", cam.width, cam.height),
+                "image must be 1..=1024 wide and 2..=1024 high",
+            );
+        }
+        if !(cam.fov_deg > 0.0 && cam.fov_deg < 180.0) {
+            return bad("camera.fov_deg", cam.fov_deg.to_string(), "must be in (0, 180)");
+        }
+        if !(cam.max_range > 0.0 && cam.max_range.is_finite()) {
+            return bad("camera.max_range", cam.max_range.to_string(), "must be positive");
+        }
+        if !(cam.wall_scale > 0.0 && cam.wall_scale.is_finite()) {
+            return bad("camera.wall_scale", cam.wall_scale.to_string(), "must be positive");
+        }
+        if !(0.0..=255.0).contains(&cam.background_edge) {
+            return bad("camera.background_edge", cam.background_edge.to_string(), "must be 0..=255");
+        }
+        if cam.background_rows == 0 || cam.background_rows > cam.height / 2 {
+            return bad("camera.background_rows", cam.background_rows.to_string(), "must be 1..=height/2");
+        }
+        let e = &self.episode;
+        if e.max_steps == 0 {
+            return bad("episode.max_steps", "0".into(), "must be at least 1");
+        }
+        if e.oscillation_window < 2 {
+            return bad("episode.oscillation_window", e.oscillation_window.to_string(), "must be at least 2");
+        }
+        if !(e.tick_hz > 0.0 && e.tick_hz <= 1000.0) {
+            return bad("episode.tick_hz", e.tick_hz.to_string(), "must be in (0, 1000]");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_paper() {
+        Preset::paper().validate("paper").unwrap();
+        assert_eq!(Preset::default().lidar.rays, 20);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let err = Preset::from_toml("[lidar]\nrays = 20\nbogus = 1\n", "x.toml").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("x.toml") && msg.contains("bogus"), "{msg}");
+    }
+
+    #[test]
+    fn impossible_value_is_named() {
+        let err = Preset::from_toml("[lidar]\nmax_range = -1.0\n", "x.toml").unwrap_err();
+        assert!(err.to_string().contains("lidar.max_range"), "{err}");
+    }
+}
