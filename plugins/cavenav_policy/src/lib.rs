@@ -1,0 +1,1 @@
+//! cavenav_policy
