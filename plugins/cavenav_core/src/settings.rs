@@ -61,6 +61,8 @@ pub struct Preset {
     pub camera: CameraSettings,
     /// Episode limits and judging.
     pub episode: EpisodeSettings,
+    /// The scripted expert.
+    pub expert: ExpertSettings,
 }
 
 /// Map size shared by the generators.
@@ -219,6 +221,47 @@ impl Default for EpisodeSettings {
     }
 }
 
+/// Which wall the expert keeps beside it while exploring.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WallSide {
+    /// Keep the wall on the left.
+    Left,
+    /// Keep the wall on the right.
+    Right,
+}
+
+/// Tuning of the scripted expert (cells and degrees).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExpertSettings {
+    /// The wall to follow.
+    pub side: WallSide,
+    /// Clearance kept from walls while exploring, added to the body radius.
+    pub explore_margin: f32,
+    /// A direction counts as open when the inflated body can go this far along it.
+    pub open_length: f32,
+    /// Clearance kept on the way to a goal, added to the body radius.
+    pub goal_margin: f32,
+    /// Candidate directions are this far apart.
+    pub candidate_step_deg: f32,
+    /// Candidates span this far to each side of the heading.
+    pub candidate_span_deg: f32,
+}
+
+impl Default for ExpertSettings {
+    fn default() -> Self {
+        Self {
+            side: WallSide::Right,
+            explore_margin: 1.5,
+            open_length: 5.0,
+            goal_margin: 0.15,
+            candidate_step_deg: 5.0,
+            candidate_span_deg: 90.0,
+        }
+    }
+}
+
 impl Preset {
     /// The authors' simulator.
     pub fn paper() -> Self {
@@ -261,7 +304,7 @@ impl Preset {
         if !(3..=64).contains(&wi.hallway_length) {
             return bad("winding.hallway_length", wi.hallway_length.to_string(), "must be 3..=64");
         }
-        if wi.half_width * 2 + 1 >= wi.hallway_length + wi.half_width * 2 + 1 || wi.half_width == 0 {
+        if wi.half_width == 0 {
             return bad("winding.half_width", wi.half_width.to_string(), "must be at least 1");
         }
         if wi.margin <= wi.half_width || wi.margin * 2 + 1 >= w.width.min(w.height) {
@@ -336,6 +379,24 @@ impl Preset {
         }
         if !(e.tick_hz > 0.0 && e.tick_hz <= 1000.0) {
             return bad("episode.tick_hz", e.tick_hz.to_string(), "must be in (0, 1000]");
+        }
+        let x = &self.expert;
+        for (key, v) in [
+            ("expert.explore_margin", x.explore_margin),
+            ("expert.goal_margin", x.goal_margin),
+        ] {
+            if !(0.0..=10.0).contains(&v) {
+                return bad(key, v.to_string(), "must be in [0, 10] cells");
+            }
+        }
+        if !(x.open_length > 0.0 && x.open_length <= 100.0) {
+            return bad("expert.open_length", x.open_length.to_string(), "must be in (0, 100] cells");
+        }
+        if !(x.candidate_step_deg >= 0.5 && x.candidate_step_deg <= 45.0) {
+            return bad("expert.candidate_step_deg", x.candidate_step_deg.to_string(), "must be in [0.5, 45]");
+        }
+        if !(0.0..=180.0).contains(&x.candidate_span_deg) {
+            return bad("expert.candidate_span_deg", x.candidate_span_deg.to_string(), "must be in [0, 180]");
         }
         Ok(())
     }

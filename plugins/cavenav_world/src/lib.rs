@@ -1,1 +1,34 @@
-//! cavenav_world
+#![doc = include_str!("../README.md")]
+
+mod caves;
+mod clearance;
+mod error;
+mod files;
+mod generator;
+mod goal;
+mod grid;
+mod png;
+mod rng;
+mod test_maps;
+mod text;
+mod winding;
+mod episodes;
+
+pub use caves::{generate_caves, CavesMap};
+pub use clearance::{clearance_grid, reachable_centres, touchable_cells};
+pub use error::{Location, MapFileProblem, WorldError};
+pub use files::{load_map, save_map, MapFormat};
+pub use generator::Generator;
+pub use goal::place_goal;
+pub use png::{from_image, load_png, save_png, to_image, FREE_RGB, GOAL_RGB, START_RGB, WALL_RGB};
+pub use test_maps::{TestMap, TEST_MAPS};
+pub use text::{load_text, parse_text, save_text, to_text, to_text_with_notes, MAX_MAP_SIDE, TEXT_HEADER};
+pub use winding::{generate_winding, WindingMap, MAX_ATTEMPTS};
+pub use episodes::{
+    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, MapSource, Suite,
+};
+
+/// The usual imports for making maps.
+pub mod prelude {
+    pub use crate::{load_map, place_goal, save_map, Generator, WorldError};
+}

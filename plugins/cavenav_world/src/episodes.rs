@@ -1,0 +1,214 @@
+//! Episode plans: which episodes run, on which maps, and starting each one in an environment.
+
+use bevy_app::{App, Plugin};
+use bevy_ecs::prelude::*;
+use cavenav_core::{
+    derive_seed, Action, Agent, Camera, CaveMap, Cell, Contacts, Driver, Environment, Episode,
+    EpisodeStatus, Goal, InEnv, Lidar, Pose, Preset, SeedStream, SimTick, TickSystems,
+};
+use glam::UVec2;
+use rayon::prelude::*;
+
+use crate::{place_goal, Generator, WorldError};
+
+/// Where the maps of a suite's episodes come from.
+#[derive(Clone, Debug)]
+pub enum MapSource {
+    /// The same map every episode (its start kept); its goal if it has one, else a goal drawn
+    /// per episode.
+    Fixed(CaveMap),
+    /// A fresh map per episode from a generator.
+    Generated(Generator),
+}
+
+/// A named family of episodes: the map source and the step limit.
+#[derive(Clone, Debug)]
+pub struct Suite {
+    /// Name used in reports and seeds (`test1`, `random`, `caves`, ...).
+    pub name: String,
+    /// Where maps come from.
+    pub source: MapSource,
+    /// Step limit of each episode.
+    pub max_steps: u32,
+}
+
+/// Everything an episode starts from, derived from the suite, the master seed and its index.
+#[derive(Clone, Debug)]
+pub struct EpisodeSetup {
+    /// Index in the plan.
+    pub index: u64,
+    /// The episode seed.
+    pub seed: u64,
+    /// The map, with its goal cell set.
+    pub map: CaveMap,
+    /// The goal cell.
+    pub goal: UVec2,
+    /// Step limit.
+    pub max_steps: u32,
+}
+
+/// FNV-1a: a stable hash of a suite name, so each suite gets its own seed stream.
+fn name_hash(name: &str) -> u64 {
+    name.bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+impl Suite {
+    /// The seed of episode `index` of this suite under `master_seed`.
+    pub fn episode_seed(&self, master_seed: u64, index: u64) -> u64 {
+        derive_seed(master_seed ^ name_hash(&self.name), SeedStream::Episode, index)
+    }
+
+    /// Builds episode `index`: its seed, map and goal. Pure: the same inputs give the same setup.
+    pub fn setup(&self, preset: &Preset, master_seed: u64, index: u64) -> Result<EpisodeSetup, WorldError> {
+        let seed = self.episode_seed(master_seed, index);
+        let mut map = match &self.source {
+            MapSource::Fixed(map) => map.clone(),
+            MapSource::Generated(generator) => generator.generate(preset, seed)?,
+        };
+        let goal = match (&self.source, map.goal()) {
+            (MapSource::Fixed(_), Some(goal)) => goal,
+            _ => place_goal(&mut map, seed, preset.agent.radius)?,
+        };
+        Ok(EpisodeSetup { index, seed, map, goal, max_steps: self.max_steps })
+    }
+}
+
+/// The episodes an App runs, handed out to environments as they become free.
+#[derive(Resource, Clone, Debug)]
+pub struct EpisodePlan {
+    /// The suite.
+    pub suite: Suite,
+    /// Master seed of the run.
+    pub master_seed: u64,
+    /// Episode indices to run, in order.
+    pub indices: Vec<u64>,
+    /// How many have been handed out.
+    pub next: usize,
+}
+
+impl EpisodePlan {
+    /// A plan running `indices` of `suite`.
+    pub fn new(suite: Suite, master_seed: u64, indices: Vec<u64>) -> Self {
+        Self { suite, master_seed, indices, next: 0 }
+    }
+
+    /// True when every episode has been handed out.
+    pub fn exhausted(&self) -> bool {
+        self.next >= self.indices.len()
+    }
+}
+
+/// Starts episodes from the [`EpisodePlan`] in free environments.
+///
+/// Systems, in [`SimTick`]:
+/// - `start_next_episodes` in [`TickSystems::Reset`]: every environment whose episode ended (or
+///   that has none) takes the next episode of the plan, or goes idle when the plan is exhausted.
+pub struct EpisodesPlugin;
+
+impl Plugin for EpisodesPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(SimTick, start_next_episodes.in_set(TickSystems::Reset));
+    }
+}
+
+/// Spawns `n` idle environments (environment, agent and goal entities) driven by `driver`, and
+/// returns the environment entities in slot order. Run [`start_next_episodes`] (or a tick) to
+/// give them episodes.
+pub fn spawn_environments(world: &mut World, n: u32, driver: Driver) -> Vec<Entity> {
+    let preset = world.get_resource::<Preset>().cloned().unwrap_or_else(Preset::paper);
+    let placeholder = CaveMap::filled(preset.world.width, preset.world.height, Cell::Wall);
+    (0..n)
+        .map(|slot| {
+            let env = world
+                .spawn((Environment { slot }, placeholder.clone(), Episode::default()))
+                .id();
+            world.spawn((
+                Agent,
+                InEnv(env),
+                Pose::default(),
+                Action::default(),
+                driver,
+                Lidar::default(),
+                Camera::default(),
+                Contacts::default(),
+            ));
+            world.spawn((Goal { cell: UVec2::ZERO }, InEnv(env)));
+            env
+        })
+        .collect()
+}
+
+/// See [`EpisodesPlugin`].
+#[allow(clippy::type_complexity)]
+pub fn start_next_episodes(
+    preset: Res<Preset>,
+    plan: Option<ResMut<EpisodePlan>>,
+    mut envs: Query<(Entity, &Environment, &mut Episode, &mut CaveMap)>,
+    mut agents: Query<(&InEnv, &mut Pose, &mut Action, &mut Contacts), With<Agent>>,
+    mut goals: Query<(&InEnv, &mut Goal)>,
+) {
+    let Some(mut plan) = plan else { return };
+    let mut free: Vec<(u32, Entity)> = envs
+        .iter()
+        .filter(|(_, _, e, _)| e.status != EpisodeStatus::Running)
+        .map(|(entity, env, _, _)| (env.slot, entity))
+        .collect();
+    if free.is_empty() {
+        return;
+    }
+    free.sort_unstable();
+    // Hand out indices in slot order, then build the maps in parallel (pure per episode).
+    let mut jobs = Vec::new();
+    for (_, entity) in free {
+        if plan.exhausted() {
+            if let Ok((_, _, mut episode, _)) = envs.get_mut(entity) {
+                episode.status = EpisodeStatus::Idle;
+            }
+            continue;
+        }
+        jobs.push((entity, plan.indices[plan.next]));
+        plan.next += 1;
+    }
+    let setups: Vec<(Entity, Result<EpisodeSetup, WorldError>)> = jobs
+        .into_par_iter()
+        .map(|(entity, index)| (entity, plan.suite.setup(&preset, plan.master_seed, index)))
+        .collect();
+    let mut started = std::collections::HashMap::with_capacity(setups.len());
+    for (entity, setup) in setups {
+        let Ok((_, _, mut episode, mut map)) = envs.get_mut(entity) else { continue };
+        let setup = match setup {
+            Ok(setup) => setup,
+            Err(err) => {
+                // Suites are checked when they are built; this is a bug, not bad input.
+                tracing::error!("cannot start an episode: {err}");
+                episode.status = EpisodeStatus::Idle;
+                continue;
+            }
+        };
+        *episode = Episode {
+            index: setup.index,
+            seed: setup.seed,
+            steps: 0,
+            max_steps: setup.max_steps,
+            distance: 0.0,
+            status: EpisodeStatus::Running,
+            recent_actions: Vec::new(),
+        };
+        let start = Pose { position: setup.map.start, heading_deg: setup.map.start_heading_deg };
+        *map = setup.map;
+        started.insert(entity, (start, setup.goal));
+    }
+    for (in_env, mut pose, mut action, mut contacts) in &mut agents {
+        if let Some((start, _)) = started.get(&in_env.0) {
+            *pose = *start;
+            *action = Action::default();
+            *contacts = Contacts::default();
+        }
+    }
+    for (in_env, mut goal) in &mut goals {
+        if let Some((_, cell)) = started.get(&in_env.0) {
+            goal.cell = *cell;
+        }
+    }
+}
