@@ -1,1 +1,22 @@
-//! cavenav_sensors
+#![doc = include_str!("../README.md")]
+
+mod camera;
+mod error;
+mod lidar;
+mod plugin;
+pub mod ray;
+
+pub use camera::{
+    background_value, render_camera, shade, slice_half_height, slice_rows, to_u8, CameraRenderer, MAX_CAMERA_SIDE,
+};
+pub use error::SensorError;
+pub use lidar::{scan_lidar, LidarScanner, MAX_LIDAR_RAYS};
+pub use plugin::{cast_lidar_rays, prepare_sensor_tables, render_cameras, SensorBackend, SensorTables, SensorsPlugin};
+pub use ray::{cast_ray, cast_ray_dir, direction_deg, Face, Hit, RayHit};
+
+/// The usual imports for using the sensors.
+pub mod prelude {
+    pub use crate::{
+        cast_ray, render_camera, scan_lidar, CameraRenderer, LidarScanner, SensorBackend, SensorError, SensorsPlugin,
+    };
+}

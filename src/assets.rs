@@ -1,0 +1,34 @@
+//! Files shipped inside the binary (presets and the fixed test maps), so `cavenav` works from
+//! any directory. A path on the command line always wins over a built-in name.
+
+use anyhow::{bail, Context, Result};
+use cavenav_core::Preset;
+use std::path::Path;
+
+/// Built-in presets, by name.
+pub const PRESETS: &[(&str, &str)] = &[("paper", include_str!("../assets/presets/paper.toml"))];
+
+/// Built-in fixed maps, by name.
+pub const MAPS: &[(&str, &str)] = &[
+    ("test1", include_str!("../assets/maps/test1.txt")),
+    ("test2", include_str!("../assets/maps/test2.txt")),
+    ("test3", include_str!("../assets/maps/test3.txt")),
+];
+
+/// Loads a preset by built-in name (`paper`) or from a TOML file path.
+pub fn load_preset(name_or_path: &str) -> Result<Preset> {
+    if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == name_or_path) {
+        let mut preset = Preset::from_toml(text, &format!("built-in preset `{name}`"))?;
+        preset.name = name.to_string();
+        return Ok(preset);
+    }
+    let path = Path::new(name_or_path);
+    if !path.exists() {
+        let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+        bail!(
+            "no preset `{name_or_path}`: give a built-in name ({}) or the path of a TOML file",
+            names.join(", ")
+        );
+    }
+    Preset::load(path).with_context(|| format!("loading preset {}", path.display()))
+}

@@ -1,0 +1,97 @@
+//! Subcommands of `cavenav`, one file each.
+
+mod bench;
+mod eval;
+mod map;
+mod render;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Cave navigation: simulate, teach, learn, and judge robots that look for a target in caves.
+#[derive(Parser, Debug)]
+#[command(name = "cavenav", version, about, propagate_version = true)]
+pub struct Cli {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Log more (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// What to do.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Monte-Carlo evaluation of a driver over suites of episodes.
+    Eval(eval::EvalArgs),
+    /// Offscreen frame dumps (camera and top-down view) of one episode, as PNG.
+    Render(render::RenderArgs),
+    /// Generate a map and write it as text or PNG.
+    Map(map::MapArgs),
+    /// Measure simulation speed (agent-steps per second) at several environment counts.
+    Bench(bench::BenchArgs),
+}
+
+/// Drivers selectable on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DriverArg {
+    /// The scripted expert (sees only its own sensors).
+    Expert,
+    /// The planner that knows the map and the goal.
+    Oracle,
+}
+
+impl From<DriverArg> for cavenav_core::Driver {
+    fn from(d: DriverArg) -> Self {
+        match d {
+            DriverArg::Expert => cavenav_core::Driver::Expert,
+            DriverArg::Oracle => cavenav_core::Driver::Oracle,
+        }
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    init_logging(cli.verbose);
+    if let Some(n) = cli.threads {
+        anyhow::ensure!(n >= 1, "--threads must be at least 1");
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("cannot start the worker threads")?;
+    }
+    match cli.command {
+        Command::Eval(args) => eval::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Map(args) => map::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {msg} ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(what.to_string());
+    bar
+}

@@ -1,0 +1,124 @@
+//! `cavenav render`: offscreen frame dumps of one episode.
+
+use anyhow::{bail, ensure, Context, Result};
+use bevy_ecs::prelude::With;
+use cavenav_core::{Agent, Camera, CaveMap, InEnv, Lidar, Pose};
+use clap::Args;
+use std::path::PathBuf;
+
+use super::DriverArg;
+use crate::draw::{camera_image, top_down, Overlay};
+use crate::sim::{EvalRun, RunSpec};
+use crate::{assets, suites};
+
+/// Arguments of `cavenav render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Suite of the episode (test1, test2, test3, random, caves).
+    #[arg(long, conflicts_with = "map", required_unless_present = "map")]
+    pub suite: Option<String>,
+    /// Index of the episode within the suite (as in `cavenav eval`).
+    #[arg(long, default_value_t = 0)]
+    pub episode: u64,
+    /// A map file to run instead of a suite (its goal, or one drawn from the seed).
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<PathBuf>,
+    /// Who drives.
+    #[arg(long, value_enum, default_value = "expert")]
+    pub driver: DriverArg,
+    /// Frames to dump at most (the episode may end sooner).
+    #[arg(long, default_value_t = 200)]
+    pub steps: u32,
+    /// Dump every N-th frame.
+    #[arg(long, default_value_t = 1)]
+    pub every: u32,
+    /// Master seed (as in `cavenav eval`).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Preset: a built-in name (paper) or a TOML file.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Camera image scale (nearest neighbour).
+    #[arg(long, default_value_t = 4)]
+    pub scale: u32,
+    /// Pixels per cell of the top-down view.
+    #[arg(long, default_value_t = 8)]
+    pub cell_px: u32,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// Runs `cavenav render`.
+pub fn run(args: RenderArgs) -> Result<()> {
+    ensure!(args.steps >= 1, "--steps must be at least 1");
+    ensure!(args.every >= 1, "--every must be at least 1");
+    ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
+    ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
+    let preset = assets::load_preset(&args.preset)?;
+    let suite = match (&args.suite, &args.map) {
+        (Some(name), None) => suites::resolve_suite(name, &preset)?,
+        (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
+        _ => bail!("give either --suite or --map"),
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut run = EvalRun::new(RunSpec {
+        preset: preset.clone(),
+        suite,
+        seed: args.seed,
+        episodes: vec![args.episode],
+        envs: 1,
+        driver: args.driver.into(),
+    });
+    let mut path = Vec::new();
+    let mut frames = 0;
+    for step in 0..args.steps {
+        let pose = agent_pose(&mut run);
+        path.push(pose.position);
+        run.tick();
+        if step % args.every == 0 {
+            dump_frame(&mut run, &args, &preset, pose, &path, step)?;
+            frames += 1;
+        }
+        if run.is_done() {
+            break;
+        }
+    }
+    let results = run.into_results();
+    match results.first() {
+        Some(r) => eprintln!("episode ended: {:?} after {} steps", r.outcome, r.steps),
+        None => eprintln!("episode still running after {} steps", args.steps),
+    }
+    eprintln!("wrote {frames} frames to {}", args.out.display());
+    Ok(())
+}
+
+fn agent_pose(run: &mut EvalRun) -> Pose {
+    let world = run.app_mut().world_mut();
+    let mut q = world.query_filtered::<&Pose, With<Agent>>();
+    *q.single(world).expect("render runs one agent")
+}
+
+fn dump_frame(
+    run: &mut EvalRun,
+    args: &RenderArgs,
+    preset: &cavenav_core::Preset,
+    pose: Pose,
+    path: &[glam::Vec2],
+    step: u32,
+) -> Result<()> {
+    let world = run.app_mut().world_mut();
+    let mut q = world.query_filtered::<(&Camera, &Lidar, &InEnv), With<Agent>>();
+    let (camera, lidar, in_env) = q.single(world).expect("render runs one agent");
+    let map = world.get::<CaveMap>(in_env.0).expect("every environment has a map");
+    let cam_file = args.out.join(format!("camera_{step:05}.png"));
+    camera_image(camera, args.scale)
+        .save(&cam_file)
+        .with_context(|| format!("cannot write {}", cam_file.display()))?;
+    let top_file = args.out.join(format!("topdown_{step:05}.png"));
+    top_down(map, &Overlay { pose, lidar: Some(lidar), path }, preset, args.cell_px)
+        .save(&top_file)
+        .with_context(|| format!("cannot write {}", top_file.display()))?;
+    Ok(())
+}

@@ -1,0 +1,153 @@
+//! Headless runs: N environments side by side in one App, ticked directly (no wall clock)
+//! until a plan of episodes is done.
+
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use cavenav_core::{Driver, EpisodeEnded, Preset, SimTick, TickSystems};
+use cavenav_judge::EpisodeLog;
+use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Suite};
+use std::time::{Duration, Instant};
+
+use crate::HeadlessPlugins;
+
+/// What to run: a suite's episodes under a preset, with a driver, in `envs` environments.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    /// Settings.
+    pub preset: Preset,
+    /// Which maps and step limit.
+    pub suite: Suite,
+    /// Master seed: every episode seed derives from it, the suite and the episode index.
+    pub seed: u64,
+    /// Episode indices to run.
+    pub episodes: Vec<u64>,
+    /// Environments side by side (at most one per episode is used).
+    pub envs: u32,
+    /// Who drives.
+    pub driver: Driver,
+}
+
+/// A headless App running a [`RunSpec`].
+pub struct EvalRun {
+    app: App,
+    total: usize,
+    results: Vec<EpisodeEnded>,
+}
+
+impl EvalRun {
+    /// Builds the App, spawns the environments and starts their first episodes.
+    pub fn new(spec: RunSpec) -> Self {
+        Self::with_plugins(spec, |_| {})
+    }
+
+    /// Like [`EvalRun::new`], letting `extend` add plugins or resources (a sensor, a recorder)
+    /// before the environments are spawned.
+    pub fn with_plugins(spec: RunSpec, extend: impl FnOnce(&mut App)) -> Self {
+        let mut app = App::new();
+        app.insert_resource(spec.preset);
+        app.add_plugins(HeadlessPlugins);
+        extend(&mut app);
+        app.finish();
+        app.cleanup();
+        let total = spec.episodes.len();
+        let envs = spec.envs.max(1).min(total.max(1) as u32);
+        app.insert_resource(EpisodePlan::new(spec.suite, spec.seed, spec.episodes));
+        spawn_environments(app.world_mut(), envs, spec.driver);
+        app.world_mut()
+            .run_system_cached(start_next_episodes)
+            .expect("start_next_episodes has no params that can fail");
+        Self { app, total, results: Vec::with_capacity(total) }
+    }
+
+    /// The App, to inspect or extend.
+    pub fn app_mut(&mut self) -> &mut App {
+        &mut self.app
+    }
+
+    /// Runs one tick of every environment.
+    pub fn tick(&mut self) {
+        self.app.world_mut().run_schedule(SimTick);
+        let mut log = self.app.world_mut().resource_mut::<EpisodeLog>();
+        self.results.append(&mut log.ended);
+    }
+
+    /// Episodes finished so far.
+    pub fn finished(&self) -> usize {
+        self.results.len()
+    }
+
+    /// Episodes in the plan.
+    pub fn total(&self) -> usize {
+        self.total
+    }
+
+    /// True when every episode of the plan has ended.
+    pub fn is_done(&self) -> bool {
+        self.results.len() >= self.total
+    }
+
+    /// Ticks until every episode has ended; `progress` hears the count after each tick that
+    /// finished some. Returns the results sorted by episode index.
+    pub fn run(mut self, mut progress: impl FnMut(usize)) -> Vec<EpisodeEnded> {
+        while !self.is_done() {
+            let before = self.results.len();
+            self.tick();
+            if self.results.len() != before {
+                progress(self.results.len());
+            }
+        }
+        self.into_results()
+    }
+
+    /// The results so far, sorted by episode index.
+    pub fn into_results(mut self) -> Vec<EpisodeEnded> {
+        self.results.sort_by_key(|r| r.episode);
+        self.results
+    }
+}
+
+/// Wall-clock time spent in each phase of the tick, summed over ticks (for `cavenav bench`).
+#[derive(Resource, Default, Debug, Clone)]
+pub struct TickProfile {
+    last: Option<Instant>,
+    /// Time per phase, in [`PHASES`] order.
+    pub spent: [Duration; 6],
+}
+
+/// The phases measured by [`TickProfile`], in tick order.
+pub const PHASES: [&str; 6] = ["sense", "decide", "record", "physics", "judge", "reset"];
+
+fn phase_set(i: usize) -> TickSystems {
+    [
+        TickSystems::Sense,
+        TickSystems::Decide,
+        TickSystems::Record,
+        TickSystems::Physics,
+        TickSystems::Judge,
+        TickSystems::Reset,
+    ][i]
+}
+
+fn start_clock(mut profile: ResMut<TickProfile>) {
+    profile.last = Some(Instant::now());
+}
+
+fn lap<const I: usize>(mut profile: ResMut<TickProfile>) {
+    let now = Instant::now();
+    if let Some(last) = profile.last {
+        profile.spent[I] += now - last;
+    }
+    profile.last = Some(now);
+}
+
+/// Adds clock systems between the phases of the tick, filling [`TickProfile`].
+pub fn add_tick_profiler(app: &mut App) {
+    app.init_resource::<TickProfile>();
+    app.add_systems(SimTick, start_clock.before(phase_set(0)));
+    app.add_systems(SimTick, lap::<0>.after(phase_set(0)).before(phase_set(1)));
+    app.add_systems(SimTick, lap::<1>.after(phase_set(1)).before(phase_set(2)));
+    app.add_systems(SimTick, lap::<2>.after(phase_set(2)).before(phase_set(3)));
+    app.add_systems(SimTick, lap::<3>.after(phase_set(3)).before(phase_set(4)));
+    app.add_systems(SimTick, lap::<4>.after(phase_set(4)).before(phase_set(5)));
+    app.add_systems(SimTick, lap::<5>.after(phase_set(5)));
+}

@@ -1,0 +1,119 @@
+//! The command line as a user meets it: bad input gets a clear message and a non-zero exit.
+
+use std::process::{Command, Output};
+
+fn cavenav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_cavenav")).args(args).output().expect("the binary runs")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Runs `args`, expects failure, and returns stderr.
+fn fails(args: &[&str]) -> String {
+    let out = cavenav(args);
+    assert!(!out.status.success(), "{args:?} should fail; stdout: {}", String::from_utf8_lossy(&out.stdout));
+    let err = stderr(&out);
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    err
+}
+
+#[test]
+fn help_lists_the_subcommands() {
+    let out = cavenav(&["--help"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for sub in ["eval", "render", "map", "bench"] {
+        assert!(text.contains(sub), "--help lacks {sub}: {text}");
+    }
+}
+
+#[test]
+fn unknown_suite_is_named() {
+    let err = fails(&["eval", "--suite", "moon", "--episodes", "1"]);
+    assert!(err.contains("moon") && err.contains("test1"), "{err}");
+}
+
+#[test]
+fn zero_episodes_is_refused() {
+    let err = fails(&["eval", "--suite", "test1", "--episodes", "0"]);
+    assert!(err.contains("--episodes"), "{err}");
+}
+
+#[test]
+fn bad_preset_key_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, "[agent]\nwheels = 4\n").unwrap();
+    let err = fails(&["eval", "--suite", "test1", "--episodes", "1", "--preset", path.to_str().unwrap()]);
+    assert!(err.contains("wheels") && err.contains("bad.toml"), "{err}");
+}
+
+#[test]
+fn impossible_preset_value_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, "[lidar]\nrays = 0\n").unwrap();
+    let err = fails(&["eval", "--suite", "test1", "--episodes", "1", "--preset", path.to_str().unwrap()]);
+    assert!(err.contains("lidar.rays"), "{err}");
+}
+
+#[test]
+fn missing_preset_file_is_named() {
+    let err = fails(&["eval", "--suite", "test1", "--episodes", "1", "--preset", "nope.toml"]);
+    assert!(err.contains("nope.toml"), "{err}");
+}
+
+#[test]
+fn bad_map_files_are_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&str, &str, &str)] = &[
+        ("unknown.txt", "#####\n#S.x#\n#####\n", "x"),
+        ("ragged.txt", "#####\n#S..#\n####\n", "row"),
+        ("nostart.txt", "#####\n#...#\n#####\n", "start"),
+        ("wallstart.txt", "; start = 0.5 0.5\n#####\n#...#\n#####\n", "wall"),
+        ("nofree.txt", "###\n###\n", "free"),
+    ];
+    for (name, text, needle) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        let err = fails(&["eval", "--suite", path.to_str().unwrap(), "--episodes", "1"]);
+        assert!(err.contains(name), "{name}: message does not name the file: {err}");
+        assert!(err.to_lowercase().contains(needle), "{name}: expected `{needle}` in: {err}");
+    }
+}
+
+#[test]
+fn eval_writes_a_json_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("r.json");
+    let out = cavenav(&[
+        "eval", "--driver", "oracle", "--suite", "test1", "--episodes", "3", "--envs", "2",
+        "--json", json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let suite = &report["suites"][0];
+    assert_eq!(suite["name"], "test1");
+    assert_eq!(suite["episodes"], 3);
+    for key in ["success_rate", "ci95", "mean_steps_success", "outcomes"] {
+        assert!(suite.get(key).is_some(), "report lacks {key}");
+    }
+    let o = &suite["outcomes"];
+    let total = o["goal"].as_u64().unwrap() + o["crash"].as_u64().unwrap() + o["timeout"].as_u64().unwrap();
+    assert_eq!(total, 3);
+}
+
+#[test]
+fn map_command_writes_text_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    for ext in ["txt", "png"] {
+        let path = dir.path().join(format!("m.{ext}"));
+        let out = cavenav(&["map", "--generator", "caves", "--seed", "3", "--out", path.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(std::fs::metadata(&path).unwrap().len() > 100);
+    }
+    let err = fails(&["map", "--generator", "spiral", "--out", dir.path().join("x.txt").to_str().unwrap()]);
+    assert!(err.contains("spiral") && err.contains("winding"), "{err}");
+}

@@ -1,0 +1,99 @@
+//! A headless App driven tick by tick: episodes start, sense, move, end and restart.
+
+use bevy_ecs::prelude::*;
+use cavenav::prelude::*;
+use cavenav::sim::RunSpec;
+use cavenav_world::{MapSource, Suite};
+use glam::{UVec2, Vec2};
+
+/// A 20 x 9 room with the start at the left, heading right, and the goal 10 cells ahead.
+fn corridor() -> CaveMap {
+    let mut map = CaveMap::filled(20, 9, Cell::Free);
+    for x in 0..20 {
+        map.set(x, 0, Cell::Wall);
+        map.set(x, 8, Cell::Wall);
+    }
+    for y in 0..9 {
+        map.set(0, y, Cell::Wall);
+        map.set(19, y, Cell::Wall);
+    }
+    map.set_goal(UVec2::new(14, 4));
+    map.start = Vec2::new(3.5, 4.5);
+    map.start_heading_deg = 0.0;
+    map
+}
+
+fn spec(driver: Driver, episodes: u64) -> RunSpec {
+    RunSpec {
+        preset: Preset::paper(),
+        suite: Suite { name: "corridor".into(), source: MapSource::Fixed(corridor()), max_steps: 500 },
+        seed: 0,
+        episodes: (0..episodes).collect(),
+        envs: 1,
+        driver,
+    }
+}
+
+fn agent<'w>(run: &'w mut EvalRun) -> (Pose, Lidar, Camera) {
+    let world = run.app_mut().world_mut();
+    let mut q = world.query_filtered::<(&Pose, &Lidar, &Camera), With<Agent>>();
+    let (p, l, c) = q.single(world).unwrap();
+    (*p, l.clone(), c.clone())
+}
+
+#[test]
+fn an_episode_senses_moves_and_reaches_the_goal() {
+    let mut run = EvalRun::new(spec(Driver::Oracle, 1));
+    // Before the first tick the agent stands at the map's start.
+    let (pose, ..) = agent(&mut run);
+    assert_eq!(pose.position, Vec2::new(3.5, 4.5));
+
+    // Tick 1: the sensors read the start pose; the goal is straight ahead, so the camera's
+    // centre column is red and the oracle drives forward by one step.
+    run.tick();
+    let (pose, lidar, camera) = agent(&mut run);
+    assert_eq!(lidar.ranges.len(), 20);
+    let [r, g, b] = camera.pixel(32, 32);
+    assert!(r > 0 && g == 0 && b == 0, "goal ahead must be red, got {:?}", [r, g, b]);
+    assert!((pose.position.x - 3.6).abs() < 1e-5, "moved forward 0.1 cell: {pose:?}");
+
+    // The goal's near face is at x = 14, the body touches it when its centre reaches x = 13:
+    // 9.5 cells from the start, 95 forward steps.
+    while !run.is_done() {
+        run.tick();
+    }
+    let results = run.into_results();
+    assert_eq!(results[0].outcome, Outcome::Goal);
+    assert!((94..=96).contains(&results[0].steps), "steps: {}", results[0].steps);
+}
+
+#[test]
+fn driving_into_a_wall_is_a_crash_and_the_next_episode_starts() {
+    let mut map = corridor();
+    map.clear_goal();
+    map.set_goal(UVec2::new(2, 1)); // behind the agent, out of the way
+    map.start_heading_deg = -90.0; // facing the top wall, 3.5 cells away
+    let mut spec = spec(Driver::Expert, 2);
+    spec.suite.source = MapSource::Fixed(map);
+    let mut run = EvalRun::new(spec);
+    // Force "forward" every tick by replacing the driver's choice after Decide.
+    run.app_mut().add_systems(
+        SimTick,
+        (|mut q: Query<&mut Action>| q.iter_mut().for_each(|mut a| *a = Action::Forward))
+            .after(TickSystems::Decide)
+            .before(TickSystems::Physics),
+    );
+    let mut ticks = 0;
+    while run.finished() == 0 {
+        run.tick();
+        ticks += 1;
+        assert!(ticks < 100, "no crash after 100 ticks");
+    }
+    // The wall's face is at y = 1; the body (radius 1) touches it once its centre is within
+    // one cell: from y = 4.5 that is 25 steps.
+    assert!((24..=26).contains(&ticks), "crashed after {ticks} ticks");
+    // The next episode has started at the start pose again.
+    let (pose, ..) = agent(&mut run);
+    assert_eq!(pose.position, Vec2::new(3.5, 4.5));
+    assert_eq!(run.into_results()[0].outcome, Outcome::Crash);
+}
