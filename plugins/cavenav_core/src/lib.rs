@@ -6,6 +6,7 @@
 //! it (and on `bevy_ecs`/`bevy_app`) and nothing else.
 
 mod components;
+mod features;
 mod map;
 mod messages;
 mod plugin;
@@ -13,6 +14,7 @@ mod seeds;
 mod settings;
 
 pub use components::*;
+pub use features::*;
 pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};

@@ -239,8 +239,12 @@ pub struct ExpertSettings {
     pub side: WallSide,
     /// Clearance kept from walls while exploring, added to the body radius.
     pub explore_margin: f32,
-    /// A direction counts as open when the inflated body can go this far along it.
+    /// How far ahead directions are compared (the look-ahead), cells.
     pub open_length: f32,
+    /// A direction is a candidate when it reaches at least this fraction of the best one.
+    pub open_fraction: f32,
+    /// When no direction reaches this far, the expert is boxed in and turns in place.
+    pub dead_end_length: f32,
     /// Clearance kept on the way to a goal, added to the body radius.
     pub goal_margin: f32,
     /// Candidate directions are this far apart.
@@ -254,7 +258,9 @@ impl Default for ExpertSettings {
         Self {
             side: WallSide::Right,
             explore_margin: 1.5,
-            open_length: 5.0,
+            open_length: 10.0,
+            open_fraction: 0.9,
+            dead_end_length: 1.0,
             goal_margin: 0.15,
             candidate_step_deg: 5.0,
             candidate_span_deg: 90.0,
@@ -391,6 +397,12 @@ impl Preset {
         }
         if !(x.open_length > 0.0 && x.open_length <= 100.0) {
             return bad("expert.open_length", x.open_length.to_string(), "must be in (0, 100] cells");
+        }
+        if !(x.open_fraction > 0.0 && x.open_fraction <= 1.0) {
+            return bad("expert.open_fraction", x.open_fraction.to_string(), "must be in (0, 1]");
+        }
+        if !(x.dead_end_length >= 0.0 && x.dead_end_length < x.open_length) {
+            return bad("expert.dead_end_length", x.dead_end_length.to_string(), "must be in [0, open_length)");
         }
         if !(x.candidate_step_deg >= 0.5 && x.candidate_step_deg <= 45.0) {
             return bad("expert.candidate_step_deg", x.candidate_step_deg.to_string(), "must be in [0.5, 45]");
