@@ -1,1 +1,32 @@
-//! cavenav_policy
+#![doc = include_str!("../README.md")]
+
+mod checkpoint;
+mod config;
+mod conv;
+mod dense;
+mod error;
+mod grad;
+mod input;
+mod model;
+mod param;
+mod pool;
+mod sgemm;
+mod train;
+
+pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
+pub use config::{FlopCount, InputNormalization, ModelConfig, ParamSpec};
+pub use conv::{Activation, Conv2dSpec, ConvGeometry, Padding, Shape4, conv2d};
+pub use dense::{DenseSpec, Shape2, dense};
+pub use error::PolicyError;
+pub use input::{ImageData, InputBatch, Predictions};
+pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
+pub use param::Param;
+pub use train::{StepStats, TrainConfig};
+
+/// The usual imports for running and training a policy.
+pub mod prelude {
+    pub use crate::{
+        Checkpoint, ImageData, InputBatch, InputNormalization, ModelConfig, PolicyError, PolicyNet,
+        Predictions, TrainConfig,
+    };
+}

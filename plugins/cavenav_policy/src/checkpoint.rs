@@ -1,0 +1,574 @@
+//! Weights on disk: a safetensors file (f32 little-endian tensors named like `conv.0.weight`)
+//! whose metadata carries the architecture, the input normalisation and free-form provenance.
+//!
+//! Metadata keys: `format` (`cavenav-policy/1`), `config` (the [`ModelConfig`] as JSON),
+//! `normalization` (the [`InputNormalization`] as JSON) and `provenance.<key>` for each
+//! provenance entry. Python reads it with `safetensors.safe_open(path, "np")`.
+//!
+//! The header is written here with sorted keys (the `safetensors` crate serialises metadata
+//! from a `HashMap`, whose order changes from run to run), so the same network always gives
+//! the same bytes; reading and validation use the `safetensors` crate. Files are written to a
+//! temporary name in the same directory, synced, then renamed: a crash leaves either the old
+//! file or the new one, never a torn one.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use safetensors::{Dtype, SafeTensors};
+use serde_json::{Value, json};
+
+use crate::config::{InputNormalization, ModelConfig};
+use crate::model::PolicyNet;
+use crate::param::Param;
+
+/// Value of the `format` metadata key.
+pub const CHECKPOINT_FORMAT: &str = "cavenav-policy/1";
+
+/// Why a checkpoint could not be written or read. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Reading, writing, syncing or renaming failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not a readable safetensors file (truncated, bad header, offsets out of range...).
+    #[error("{path}: not a valid safetensors file: {reason}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What the parser reported.
+        reason: String,
+    },
+    /// A safetensors file, but not a cavenav policy (missing or bad metadata).
+    #[error("{path}: not a cavenav policy checkpoint: {reason}")]
+    NotAPolicy {
+        /// The file.
+        path: PathBuf,
+        /// Which metadata is missing or malformed.
+        reason: String,
+    },
+    /// The file's architecture is not the one asked for.
+    #[error("{path}: the checkpoint's model config differs from the expected one: {differences}")]
+    ConfigMismatch {
+        /// The file.
+        path: PathBuf,
+        /// `field: file value vs expected value`, for each differing field.
+        differences: String,
+    },
+    /// A tensor the architecture needs is absent.
+    #[error("{path}: missing tensor `{name}`")]
+    MissingTensor {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+    },
+    /// A tensor is in the file that the architecture does not have.
+    #[error("{path}: unexpected tensor `{name}` (not part of the model config)")]
+    UnexpectedTensor {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+    },
+    /// A tensor has the wrong shape or dtype.
+    #[error("{path}: tensor `{name}` is {found}, expected F32 {expected:?}")]
+    WrongTensor {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// The expected shape.
+        expected: Vec<usize>,
+        /// What the file holds (dtype and shape).
+        found: String,
+    },
+    /// The metadata parsed but describes no valid network.
+    #[error("{path}: {source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        source: crate::PolicyError,
+    },
+}
+
+/// A network read back from disk, with the provenance it was saved with.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// The network (its config and normalisation come from the file).
+    pub net: PolicyNet,
+    /// The caller's provenance entries, as saved.
+    pub provenance: BTreeMap<String, String>,
+}
+
+impl PolicyNet {
+    /// Writes the weights, config, normalisation and `provenance` to `path` (crash-safe).
+    pub fn save(
+        &self,
+        path: impl AsRef<Path>,
+        provenance: &BTreeMap<String, String>,
+    ) -> Result<(), CheckpointError> {
+        let path = path.as_ref();
+        let io = |source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let header = header_bytes(self, provenance);
+        let file_name = path
+            .file_name()
+            .ok_or_else(|| io(std::io::Error::other("the path names no file")))?;
+        let tmp = path.with_file_name(format!(
+            ".{}.tmp-{}",
+            file_name.to_string_lossy(),
+            std::process::id()
+        ));
+        let write = || -> std::io::Result<()> {
+            let mut out = BufWriter::with_capacity(1 << 20, File::create(&tmp)?);
+            out.write_all(&(header.len() as u64).to_le_bytes())?;
+            out.write_all(&header)?;
+            let mut bytes = Vec::with_capacity(1 << 16);
+            for p in self.params() {
+                for block in p.values().chunks(1 << 14) {
+                    bytes.clear();
+                    bytes.extend(block.iter().flat_map(|v| v.to_le_bytes()));
+                    out.write_all(&bytes)?;
+                }
+            }
+            out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+            fs::rename(&tmp, path)?;
+            // Persist the rename itself (best effort: not every platform syncs directories).
+            if let Some(Ok(d)) = path
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .map(File::open)
+            {
+                let _ = d.sync_all();
+            }
+            Ok(())
+        };
+        write().map_err(|e| {
+            let _ = fs::remove_file(&tmp);
+            io(e)
+        })
+    }
+}
+
+/// The JSON header, keys sorted, padded with spaces to a multiple of 8 bytes.
+fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u8> {
+    let mut metadata = BTreeMap::new();
+    metadata.insert("format".to_string(), CHECKPOINT_FORMAT.to_string());
+    metadata.insert(
+        "config".to_string(),
+        serde_json::to_string(net.config()).expect("config serialises"),
+    );
+    metadata.insert(
+        "normalization".to_string(),
+        serde_json::to_string(net.normalization()).expect("normalisation serialises"),
+    );
+    for (k, v) in provenance {
+        metadata.insert(format!("provenance.{k}"), v.clone());
+    }
+    let mut header: BTreeMap<String, Value> = BTreeMap::new();
+    header.insert("__metadata__".to_string(), json!(metadata));
+    let mut offset = 0usize;
+    for p in net.params() {
+        let end = offset + 4 * p.len();
+        header.insert(
+            p.name().to_string(),
+            json!({ "dtype": "F32", "shape": p.shape(), "data_offsets": [offset, end] }),
+        );
+        offset = end;
+    }
+    let mut bytes = serde_json::to_vec(&header).expect("header serialises");
+    bytes.resize(bytes.len().next_multiple_of(8), b' ');
+    bytes
+}
+
+impl Checkpoint {
+    /// Reads a checkpoint, taking the architecture from the file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, CheckpointError> {
+        Self::read(path.as_ref(), None)
+    }
+
+    /// Reads a checkpoint and checks that it holds the architecture `expected` (the `name`
+    /// label may differ; every architectural field must match).
+    pub fn load_matching(
+        path: impl AsRef<Path>,
+        expected: &ModelConfig,
+    ) -> Result<Self, CheckpointError> {
+        Self::read(path.as_ref(), Some(expected))
+    }
+
+    fn read(path: &Path, expected: Option<&ModelConfig>) -> Result<Self, CheckpointError> {
+        let owned = || path.to_path_buf();
+        let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
+            path: owned(),
+            source,
+        })?;
+        let corrupt = |e: safetensors::SafeTensorError| CheckpointError::Corrupt {
+            path: owned(),
+            reason: e.to_string(),
+        };
+        let tensors = SafeTensors::deserialize(&bytes).map_err(corrupt)?;
+        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(corrupt)?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        let not_policy = |reason: String| CheckpointError::NotAPolicy {
+            path: owned(),
+            reason,
+        };
+        match meta.get("format") {
+            Some(f) if f == CHECKPOINT_FORMAT => {}
+            Some(f) => {
+                return Err(not_policy(format!(
+                    "format `{f}`, expected `{CHECKPOINT_FORMAT}`"
+                )));
+            }
+            None => return Err(not_policy("no `format` metadata".into())),
+        }
+        let config_json = meta
+            .get("config")
+            .ok_or_else(|| not_policy("no `config` metadata".into()))?;
+        let config: ModelConfig =
+            serde_json::from_str(config_json).map_err(|e| not_policy(format!("`config`: {e}")))?;
+        let normalization: InputNormalization = match meta.get("normalization") {
+            Some(n) => {
+                serde_json::from_str(n).map_err(|e| not_policy(format!("`normalization`: {e}")))?
+            }
+            None => return Err(not_policy("no `normalization` metadata".into())),
+        };
+        if let Some(expected) = expected {
+            let differences = config_differences(&config, expected);
+            if !differences.is_empty() {
+                return Err(CheckpointError::ConfigMismatch {
+                    path: owned(),
+                    differences,
+                });
+            }
+        }
+        let invalid = |source| CheckpointError::Invalid {
+            path: owned(),
+            source,
+        };
+        let specs = config.param_specs().map_err(invalid)?;
+        if let Some(extra) = tensors
+            .names()
+            .into_iter()
+            .filter(|n| !specs.iter().any(|s| s.name == **n))
+            .min()
+        {
+            return Err(CheckpointError::UnexpectedTensor {
+                path: owned(),
+                name: extra.to_string(),
+            });
+        }
+        let mut params = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let view = tensors
+                .tensor(&spec.name)
+                .map_err(|_| CheckpointError::MissingTensor {
+                    path: owned(),
+                    name: spec.name.clone(),
+                })?;
+            if view.dtype() != Dtype::F32 || view.shape() != spec.shape.as_slice() {
+                return Err(CheckpointError::WrongTensor {
+                    path: owned(),
+                    name: spec.name,
+                    expected: spec.shape,
+                    found: format!("{:?} {:?}", view.dtype(), view.shape()),
+                });
+            }
+            let values = view
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            params.push(Param::new(spec.name, spec.shape, values).map_err(invalid)?);
+        }
+        let net = PolicyNet::from_params(&config, normalization, params).map_err(invalid)?;
+        let provenance = meta
+            .iter()
+            .filter_map(|(k, v)| {
+                k.strip_prefix("provenance.")
+                    .map(|k| (k.to_string(), v.clone()))
+            })
+            .collect();
+        Ok(Self { net, provenance })
+    }
+}
+
+/// `field: file value vs expected value` for each architectural field that differs.
+fn config_differences(file: &ModelConfig, expected: &ModelConfig) -> String {
+    let as_map = |c: &ModelConfig| match serde_json::to_value(c) {
+        Ok(Value::Object(m)) => m,
+        _ => serde_json::Map::new(),
+    };
+    let (a, b) = (as_map(file), as_map(expected));
+    let mut out = Vec::new();
+    for (key, va) in &a {
+        if key == "name" {
+            continue;
+        }
+        if b.get(key) != Some(va) {
+            out.push(format!(
+                "{key}: {va} in the file vs {} expected",
+                b.get(key).unwrap_or(&Value::Null)
+            ));
+        }
+    }
+    out.join("; ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> ModelConfig {
+        ModelConfig {
+            name: "tiny".into(),
+            image_height: 8,
+            image_width: 8,
+            image_channels: 3,
+            lidar_rays: 4,
+            conv_filters: vec![2],
+            conv_kernel: 3,
+            lidar_widths: vec![4],
+            head_widths: vec![5],
+            ..ModelConfig::paper()
+        }
+    }
+
+    fn provenance() -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("dataset".into(), "runs/demo".into()),
+            ("epochs".into(), "3".into()),
+        ])
+    }
+
+    #[test]
+    fn round_trip_keeps_everything_and_bytes_are_reproducible() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut net = PolicyNet::init(&tiny(), 4).unwrap();
+        net.set_normalization(InputNormalization {
+            image_divisor: 255.0,
+            lidar_divisor: 12.4,
+        })
+        .unwrap();
+        let path = dir.path().join("policy.safetensors");
+        net.save(&path, &provenance()).unwrap();
+        let back = Checkpoint::load_matching(
+            &path,
+            &ModelConfig {
+                name: "other label".into(),
+                ..tiny()
+            },
+        )
+        .unwrap();
+        assert_eq!(back.provenance, provenance());
+        assert_eq!(back.net.config(), net.config());
+        assert_eq!(back.net.normalization(), net.normalization());
+        for (a, b) in net.params().zip(back.net.params()) {
+            assert_eq!(
+                (a.name(), a.shape(), a.values()),
+                (b.name(), b.shape(), b.values())
+            );
+        }
+        // Same network, same bytes; no temporary file left behind.
+        let again = dir.path().join("again.safetensors");
+        back.net.save(&again, &provenance()).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), fs::read(&again).unwrap());
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 2);
+        // The file is plain safetensors: the crate reads names, shapes and metadata.
+        let bytes = fs::read(&path).unwrap();
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        assert_eq!(st.tensor("conv.0.weight").unwrap().shape(), &[3, 3, 3, 2]);
+        let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
+        assert_eq!(meta.metadata().as_ref().unwrap()["provenance.epochs"], "3");
+    }
+
+    #[test]
+    fn another_architecture_is_refused_with_the_differences() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.safetensors");
+        PolicyNet::init(&tiny(), 0)
+            .unwrap()
+            .save(&path, &BTreeMap::new())
+            .unwrap();
+        let err = Checkpoint::load_matching(
+            &path,
+            &ModelConfig {
+                head_widths: vec![6],
+                ..tiny()
+            },
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(err, CheckpointError::ConfigMismatch { .. }),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("p.safetensors")
+                && msg.contains("head_widths: [5] in the file vs [6] expected"),
+            "{msg}"
+        );
+    }
+
+    /// Writes a safetensors file with the given tensors and metadata through the crate itself.
+    fn write_raw(
+        path: &Path,
+        tensors: Vec<(String, Vec<usize>, Vec<f32>)>,
+        meta: BTreeMap<String, String>,
+    ) {
+        let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+            .into_iter()
+            .map(|(n, s, v)| (n, s, v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+            .collect();
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
+            .iter()
+            .map(|(n, s, b)| {
+                (
+                    n.clone(),
+                    safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
+                )
+            })
+            .collect();
+        let data = safetensors::serialize(views, Some(meta.into_iter().collect())).unwrap();
+        fs::write(path, data).unwrap();
+    }
+
+    fn good_metadata() -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("format".into(), CHECKPOINT_FORMAT.into()),
+            ("config".into(), serde_json::to_string(&tiny()).unwrap()),
+            (
+                "normalization".into(),
+                serde_json::to_string(&InputNormalization::default()).unwrap(),
+            ),
+        ])
+    }
+
+    fn good_tensors() -> Vec<(String, Vec<usize>, Vec<f32>)> {
+        let net = PolicyNet::init(&tiny(), 0).unwrap();
+        net.params()
+            .map(|p| {
+                (
+                    p.name().to_string(),
+                    p.shape().to_vec(),
+                    p.values().to_vec(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn missing_wrong_and_extra_tensors_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.safetensors");
+        write_raw(&path, good_tensors(), good_metadata());
+        Checkpoint::load(&path).expect("the reference file loads");
+
+        let mut t = good_tensors();
+        t.retain(|(n, _, _)| *n != "head.1.bias");
+        write_raw(&path, t, good_metadata());
+        let e = Checkpoint::load(&path).unwrap_err();
+        assert!(
+            matches!(&e, CheckpointError::MissingTensor { name, .. } if name == "head.1.bias"),
+            "{e}"
+        );
+
+        let mut t = good_tensors();
+        assert_eq!(t[4].0, "head.0.weight");
+        t[4] = ("head.0.weight".into(), vec![4, 5], vec![0.0; 20]);
+        write_raw(&path, t, good_metadata());
+        let e = Checkpoint::load(&path).unwrap_err();
+        assert!(
+            matches!(&e, CheckpointError::WrongTensor { name, .. } if name == "head.0.weight"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("[4, 5]"), "{e}");
+
+        let mut t = good_tensors();
+        t.push(("head.9.weight".into(), vec![1], vec![0.0]));
+        write_raw(&path, t, good_metadata());
+        let e = Checkpoint::load(&path).unwrap_err();
+        assert!(
+            matches!(&e, CheckpointError::UnexpectedTensor { name, .. } if name == "head.9.weight"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_metadata_is_not_a_policy() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        for (key, value) in [
+            ("format", Some("something-else")),
+            ("config", None),
+            ("config", Some("{\"conv_kernal\": 3}")),
+            ("normalization", None),
+        ] {
+            let mut meta = good_metadata();
+            match value {
+                Some(v) => meta.insert(key.into(), v.into()),
+                None => meta.remove(key),
+            };
+            write_raw(&path, good_tensors(), meta);
+            let e = Checkpoint::load(&path).unwrap_err();
+            assert!(
+                matches!(e, CheckpointError::NotAPolicy { .. }),
+                "{key}: {e}"
+            );
+            assert!(e.to_string().contains(key), "{e}");
+        }
+    }
+
+    #[test]
+    fn truncated_corrupt_and_absent_files_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.safetensors");
+        PolicyNet::init(&tiny(), 0)
+            .unwrap()
+            .save(&path, &BTreeMap::new())
+            .unwrap();
+        let bytes = fs::read(&path).unwrap();
+        fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
+        assert!(matches!(
+            Checkpoint::load(&path),
+            Err(CheckpointError::Corrupt { .. })
+        ));
+        fs::write(&path, &bytes[..5]).unwrap();
+        assert!(matches!(
+            Checkpoint::load(&path),
+            Err(CheckpointError::Corrupt { .. })
+        ));
+        let mut garbled = bytes.clone();
+        garbled[8] = b'x';
+        fs::write(&path, &garbled).unwrap();
+        let e = Checkpoint::load(&path).unwrap_err();
+        assert!(
+            matches!(e, CheckpointError::Corrupt { .. }) && e.to_string().contains("c.safetensors"),
+            "{e}"
+        );
+        let absent = dir.path().join("nope.safetensors");
+        assert!(matches!(
+            Checkpoint::load(&absent),
+            Err(CheckpointError::Io { .. })
+        ));
+        // Saving into a directory that does not exist fails cleanly too.
+        let net = PolicyNet::init(&tiny(), 0).unwrap();
+        assert!(matches!(
+            net.save(
+                dir.path().join("no/such/dir/p.safetensors"),
+                &BTreeMap::new()
+            ),
+            Err(CheckpointError::Io { .. })
+        ));
+    }
+}

@@ -1,0 +1,453 @@
+//! The CNN + MLP fusion network: parameters, initialisation, forward pass and prediction.
+
+use dfdx::prelude::{Cpu, Merge, NoneTape, ReshapeTo, Tape, Tensor, TensorFromVec};
+use dfdx::shapes::HasShape;
+use rand::SeedableRng;
+use rand::distr::{Distribution, Uniform};
+use rand_chacha::ChaCha8Rng;
+
+use crate::PolicyError;
+use crate::config::{InputNormalization, ModelConfig};
+use crate::conv::{Activation, Shape4, conv2d};
+use crate::dense::{DenseSpec, Shape2, dense};
+use crate::input::{ImageData, InputBatch, Predictions};
+use crate::param::Param;
+
+/// Images `[B, H, W, C]` as the network reads them (normalised, NHWC), on dfdx's CPU device.
+pub type ImageTensor<T = NoneTape> = Tensor<Shape4, f32, Cpu, T>;
+/// LiDAR scans `[B, rays]` as the network reads them (normalised).
+pub type LidarTensor<T = NoneTape> = Tensor<Shape2, f32, Cpu, T>;
+/// Action logits `[B, actions]`.
+pub type LogitsTensor<T = NoneTape> = Tensor<Shape2, f32, Cpu, T>;
+
+/// A weight and its bias.
+#[derive(Clone, Debug)]
+struct Layer {
+    weight: Param,
+    bias: Param,
+}
+
+/// The network, its configuration and the input normalisation it was trained with.
+///
+/// Runs on dfdx's CPU device. Layouts: images NHWC (channels last), conv kernels HWIO
+/// `[k, k, in, out]`, dense kernels `[in, out]` (both as Keras); the image features are
+/// flattened in NHWC order and come first in the concatenation, the LiDAR features after them.
+#[derive(Clone, Debug)]
+pub struct PolicyNet {
+    config: ModelConfig,
+    normalization: InputNormalization,
+    device: Cpu,
+    conv: Vec<Layer>,
+    lidar: Vec<Layer>,
+    head: Vec<Layer>,
+}
+
+impl PolicyNet {
+    /// A freshly initialised network: Glorot-uniform kernels (`U(-l, l)`,
+    /// `l = sqrt(6 / (fan_in + fan_out))`, conv fans counted over the kernel window, as Keras),
+    /// zero biases. Parameter `i` draws from ChaCha8 stream `i` of `seed`, so the same seed
+    /// always gives the same weights, and changing one layer does not reshuffle the others.
+    pub fn init(config: &ModelConfig, seed: u64) -> Result<Self, PolicyError> {
+        let specs = config.param_specs()?;
+        let params = specs
+            .into_iter()
+            .enumerate()
+            .map(|(i, spec)| {
+                let len = spec.shape.iter().product();
+                let values = match spec.fans {
+                    None => vec![0.0; len],
+                    Some((fan_in, fan_out)) => {
+                        let limit = (6.0 / (fan_in + fan_out) as f64).sqrt() as f32;
+                        let dist = Uniform::new_inclusive(-limit, limit).map_err(|e| {
+                            PolicyError::Config {
+                                name: config.name.clone(),
+                                why: format!("Glorot limit {limit} of `{}`: {e}", spec.name),
+                            }
+                        })?;
+                        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                        rng.set_stream(i as u64);
+                        dist.sample_iter(&mut rng).take(len).collect()
+                    }
+                };
+                Param::new(spec.name, spec.shape, values)
+            })
+            .collect::<Result<Vec<_>, PolicyError>>()?;
+        Self::from_params(config, InputNormalization::default(), params)
+    }
+
+    /// Assembles a network from parameters in [`ModelConfig::param_specs`] order (names and
+    /// shapes must match; checked).
+    pub(crate) fn from_params(
+        config: &ModelConfig,
+        normalization: InputNormalization,
+        params: Vec<Param>,
+    ) -> Result<Self, PolicyError> {
+        normalization.validate()?;
+        let specs = config.param_specs()?;
+        if specs.len() != params.len() {
+            return Err(PolicyError::Config {
+                name: config.name.clone(),
+                why: format!("{} parameters for {} tensors", params.len(), specs.len()),
+            });
+        }
+        for (spec, p) in specs.iter().zip(&params) {
+            if spec.name != p.name() || spec.shape != p.shape() {
+                return Err(PolicyError::Config {
+                    name: config.name.clone(),
+                    why: format!(
+                        "parameter `{}` {:?} where `{}` {:?} belongs",
+                        p.name(),
+                        p.shape(),
+                        spec.name,
+                        spec.shape
+                    ),
+                });
+            }
+        }
+        let mut it = params.into_iter();
+        let mut take = |n: usize| -> Vec<Layer> {
+            (0..n)
+                .map(|_| Layer {
+                    weight: it.next().expect("counted above"),
+                    bias: it.next().expect("counted above"),
+                })
+                .collect()
+        };
+        let conv = take(config.conv_filters.len());
+        let lidar = take(config.lidar_widths.len());
+        let head = take(config.head_widths.len() + 1);
+        Ok(Self {
+            config: config.clone(),
+            normalization,
+            device: Cpu::default(),
+            conv,
+            lidar,
+            head,
+        })
+    }
+
+    /// The architecture.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// How observations are normalised for this network.
+    pub fn normalization(&self) -> &InputNormalization {
+        &self.normalization
+    }
+
+    /// Replaces the input normalisation (checked).
+    pub fn set_normalization(
+        &mut self,
+        normalization: InputNormalization,
+    ) -> Result<(), PolicyError> {
+        normalization.validate()?;
+        self.normalization = normalization;
+        Ok(())
+    }
+
+    /// The dfdx device the network runs on.
+    pub fn device(&self) -> &Cpu {
+        &self.device
+    }
+
+    /// Every parameter, in checkpoint order.
+    pub fn params(&self) -> impl Iterator<Item = &Param> {
+        self.layers().flat_map(|l| [&l.weight, &l.bias])
+    }
+
+    /// Every parameter, mutably.
+    pub(crate) fn params_mut(&mut self) -> impl Iterator<Item = &mut Param> {
+        self.conv
+            .iter_mut()
+            .chain(&mut self.lidar)
+            .chain(&mut self.head)
+            .flat_map(|l| [&mut l.weight, &mut l.bias])
+    }
+
+    fn layers(&self) -> impl Iterator<Item = &Layer> {
+        self.conv.iter().chain(&self.lidar).chain(&self.head)
+    }
+
+    /// Number of trainable parameters (8,415,803 for the paper).
+    pub fn num_params(&self) -> usize {
+        self.params().map(Param::len).sum()
+    }
+
+    /// Turns a batch of observations into the input tensors of [`PolicyNet::forward`]:
+    /// images `[B, H, W, C]` (u8 divided by the image divisor) and LiDAR `[B, rays]`.
+    pub fn input_tensors(
+        &self,
+        batch: &InputBatch<'_>,
+    ) -> Result<(ImageTensor, LidarTensor), PolicyError> {
+        let c = &self.config;
+        let rays = c.lidar_rays;
+        let n = batch.lidar.len() / rays;
+        if n == 0 || !batch.lidar.len().is_multiple_of(rays) {
+            return Err(PolicyError::Input {
+                what: "LiDAR batch",
+                expected: format!("a positive multiple of {rays} values"),
+                found: format!("{} values", batch.lidar.len()),
+            });
+        }
+        let image_len = c.image_height * c.image_width * c.image_channels;
+        if batch.images.len() != n * image_len {
+            return Err(PolicyError::Input {
+                what: "image batch",
+                expected: format!(
+                    "{n} x {}x{}x{} = {} values (to match {n} LiDAR scans)",
+                    c.image_height,
+                    c.image_width,
+                    c.image_channels,
+                    n * image_len
+                ),
+                found: format!("{} values", batch.images.len()),
+            });
+        }
+        let pixels: Vec<f32> = match batch.images {
+            ImageData::U8(px) => px
+                .iter()
+                .map(|&v| f32::from(v) / self.normalization.image_divisor)
+                .collect(),
+            ImageData::F32(px) => px.to_vec(),
+        };
+        let images = self
+            .device
+            .try_tensor_from_vec(pixels, (n, c.image_height, c.image_width, c.image_channels))?;
+        let lidar = self
+            .device
+            .try_tensor_from_vec(batch.lidar.to_vec(), (n, rays))?;
+        Ok((images, lidar))
+    }
+
+    /// Logits `[B, actions]` of images `[B, H, W, C]` (normalised, NHWC) and LiDAR `[B, rays]`
+    /// (normalised). Records the backward pass on the inputs' tape, if they carry one.
+    pub fn forward<T: Tape<f32, Cpu> + Merge<T>>(
+        &self,
+        images: ImageTensor<T>,
+        lidar: LidarTensor<T>,
+    ) -> Result<LogitsTensor<T>, PolicyError> {
+        let c = &self.config;
+        let (n, h, w, ch) = *images.shape();
+        if (h, w, ch) != (c.image_height, c.image_width, c.image_channels) {
+            return Err(PolicyError::Input {
+                what: "image tensor",
+                expected: format!(
+                    "[B, {}, {}, {}]",
+                    c.image_height, c.image_width, c.image_channels
+                ),
+                found: format!("[{n}, {h}, {w}, {ch}]"),
+            });
+        }
+        if *lidar.shape() != (n, c.lidar_rays) {
+            return Err(PolicyError::Input {
+                what: "LiDAR tensor",
+                expected: format!("[{n}, {}]", c.lidar_rays),
+                found: format!("{:?}", lidar.shape()),
+            });
+        }
+        let mut x = images;
+        for (i, layer) in self.conv.iter().enumerate() {
+            x = conv2d(x, &layer.weight, &layer.bias, &c.conv_spec(i))?;
+        }
+        let (n, h, w, ch) = *x.shape();
+        let image_features = x.try_reshape_like(&(n, h * w * ch))?;
+        let mut l = lidar;
+        for (i, layer) in self.lidar.iter().enumerate() {
+            l = dense(
+                vec![l],
+                &layer.weight,
+                &layer.bias,
+                &DenseSpec {
+                    activation: Activation::Relu,
+                    input_grad: i > 0,
+                },
+            )?;
+        }
+        let last = self.head.len() - 1;
+        let spec = |i: usize| DenseSpec {
+            activation: if i == last {
+                Activation::Identity
+            } else {
+                Activation::Relu
+            },
+            // The fusion layer's inputs need gradients only if a branch has layers to train.
+            input_grad: i > 0 || !self.conv.is_empty() || !self.lidar.is_empty(),
+        };
+        let mut y = dense(
+            vec![image_features, l],
+            &self.head[0].weight,
+            &self.head[0].bias,
+            &spec(0),
+        )?;
+        for (i, layer) in self.head.iter().enumerate().skip(1) {
+            y = dense(vec![y], &layer.weight, &layer.bias, &spec(i))?;
+        }
+        Ok(y)
+    }
+
+    /// Action probabilities (softmax of the logits) of a batch, without recording a tape.
+    pub fn predict(&self, batch: &InputBatch<'_>) -> Result<Predictions, PolicyError> {
+        let (images, lidar) = self.input_tensors(batch)?;
+        let logits = self.forward::<NoneTape>(images, lidar)?;
+        Ok(Predictions::from_logits(
+            &logits.as_vec(),
+            self.config.actions,
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn tiny_config() -> ModelConfig {
+        ModelConfig {
+            name: "tiny".into(),
+            image_height: 6,
+            image_width: 5,
+            image_channels: 2,
+            lidar_rays: 4,
+            conv_filters: vec![3, 2],
+            conv_kernel: 3,
+            conv_stride: 1,
+            lidar_widths: vec![5],
+            head_widths: vec![6],
+            actions: 3,
+            ..ModelConfig::paper()
+        }
+    }
+
+    #[test]
+    fn network_can_live_in_an_ecs_resource() {
+        fn assert_send_sync<T: Send + Sync + 'static>() {}
+        assert_send_sync::<PolicyNet>();
+    }
+
+    #[test]
+    fn paper_network_has_8_415_803_parameters() {
+        let net = PolicyNet::init(&ModelConfig::paper(), 0).unwrap();
+        assert_eq!(net.num_params(), 8_415_803);
+    }
+
+    #[test]
+    fn init_is_deterministic_glorot_with_zero_biases() {
+        let c = tiny_config();
+        let (a, b, other) = (
+            PolicyNet::init(&c, 5).unwrap(),
+            PolicyNet::init(&c, 5).unwrap(),
+            PolicyNet::init(&c, 6).unwrap(),
+        );
+        for ((pa, pb), po) in a.params().zip(b.params()).zip(other.params()) {
+            assert_eq!(pa.values(), pb.values(), "{}", pa.name());
+            if pa.name().ends_with("bias") {
+                assert!(pa.values().iter().all(|v| *v == 0.0));
+            } else {
+                assert_ne!(pa.values(), po.values(), "{}: seeds must matter", pa.name());
+            }
+        }
+        // The paper's fusion kernel: U(-l, l) with l = sqrt(6 / (65600 + 128)).
+        let net = PolicyNet::init(&ModelConfig::paper(), 1).unwrap();
+        let fusion = net.params().find(|p| p.name() == "head.0.weight").unwrap();
+        let limit = (6.0f32 / (65_600.0 + 128.0)).sqrt();
+        let max = fusion.values().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(
+            max <= limit && max > 0.99 * limit,
+            "max |w| {max} vs limit {limit}"
+        );
+        let mean = fusion.values().iter().map(|v| f64::from(*v)).sum::<f64>() / fusion.len() as f64;
+        assert!(mean.abs() < 0.01 * f64::from(limit), "mean {mean}");
+    }
+
+    #[test]
+    fn predict_gives_probabilities_and_checks_inputs() {
+        let c = tiny_config();
+        let net = PolicyNet::init(&c, 3).unwrap();
+        let images: Vec<u8> = (0..2 * 6 * 5 * 2).map(|i| (i * 7 % 256) as u8).collect();
+        let lidar = vec![0.5f32; 8];
+        let p = net
+            .predict(&InputBatch {
+                images: ImageData::U8(&images),
+                lidar: &lidar,
+            })
+            .unwrap();
+        assert_eq!(p.len(), 2);
+        assert!((p.row(1).iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        // u8 input == f32 input / 255.
+        let f: Vec<f32> = images.iter().map(|&v| f32::from(v) / 255.0).collect();
+        assert_eq!(
+            p,
+            net.predict(&InputBatch {
+                images: ImageData::F32(&f),
+                lidar: &lidar
+            })
+            .unwrap()
+        );
+        // A batch's rows equal single-sample predictions.
+        let one = net
+            .predict(&InputBatch {
+                images: ImageData::U8(&images[60..]),
+                lidar: &lidar[4..],
+            })
+            .unwrap();
+        for (a, b) in one.row(0).iter().zip(p.row(1)) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        let short = net.predict(&InputBatch {
+            images: ImageData::U8(&images[1..]),
+            lidar: &lidar,
+        });
+        assert!(matches!(
+            short,
+            Err(PolicyError::Input {
+                what: "image batch",
+                ..
+            })
+        ));
+        let ragged = net.predict(&InputBatch {
+            images: ImageData::U8(&images),
+            lidar: &lidar[1..],
+        });
+        assert!(matches!(
+            ragged,
+            Err(PolicyError::Input {
+                what: "LiDAR batch",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn other_architectures_run_from_the_same_code() {
+        for c in [
+            ModelConfig {
+                conv_stride: 2,
+                conv_filters: vec![4, 4, 4],
+                head_widths: vec![8],
+                ..tiny_config()
+            },
+            ModelConfig {
+                conv_filters: vec![],
+                lidar_widths: vec![],
+                head_widths: vec![],
+                actions: 4,
+                ..tiny_config()
+            },
+            ModelConfig {
+                conv_padding: crate::Padding::Valid,
+                ..tiny_config()
+            },
+        ] {
+            let net = PolicyNet::init(&c, 0).unwrap();
+            assert_eq!(net.num_params(), c.num_params().unwrap());
+            let images = vec![100u8; 6 * 5 * 2];
+            let p = net
+                .predict(&InputBatch {
+                    images: ImageData::U8(&images),
+                    lidar: &[0.1, 0.2, 0.3, 0.4],
+                })
+                .unwrap();
+            assert_eq!(p.row(0).len(), c.actions);
+        }
+    }
+}
