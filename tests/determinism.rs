@@ -9,6 +9,10 @@ fn run(suite: &str, driver: Driver, episodes: u64, envs: u32) -> Vec<EpisodeEnde
     let suite = resolve_suite(suite, &preset).unwrap();
     EvalRun::new(RunSpec { preset, suite, seed: 7, episodes: (0..episodes).collect(), envs, driver })
         .run(|_| {})
+        .into_iter()
+        // Which environment entity ran an episode is bookkeeping, not a result.
+        .map(|r| EpisodeEnded { env: None, ..r })
+        .collect()
 }
 
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {

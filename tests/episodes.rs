@@ -71,7 +71,7 @@ fn an_episode_senses_moves_and_reaches_the_goal() {
 fn driving_into_a_wall_is_a_crash_and_the_next_episode_starts() {
     let mut map = corridor();
     map.clear_goal();
-    map.set_goal(UVec2::new(2, 1)); // behind the agent, out of the way
+    map.set_goal(UVec2::new(17, 6)); // far from the straight path up
     map.start_heading_deg = -90.0; // facing the top wall, 3.5 cells away
     let mut spec = spec(Driver::Expert, 2);
     spec.suite.source = MapSource::Fixed(map);
