@@ -42,7 +42,10 @@ struct BenchRun {
     us_per_tick: f64,
     /// Share of the tick's time per phase.
     phases: std::collections::BTreeMap<&'static str, f64>,
-    /// Resident memory added per environment, bytes (Linux only).
+    /// Resident memory of the process after warm-up, bytes (Linux only).
+    resident_bytes: Option<f64>,
+    /// Resident memory per environment beyond the first, from the difference to the 1-env run
+    /// (Linux only; needs `--envs` to start at 1).
     memory_per_env_bytes: Option<f64>,
 }
 
@@ -67,11 +70,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let preset = assets::load_preset(&args.preset)?;
     let suite = suites::resolve_suite(&args.suite, &preset)?;
     let mut runs = Vec::new();
+    let mut baseline = None;
     println!("| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |");
     println!("|-----:|------:|--------------:|--------:|------:|-------:|--------:|------:|------:|--------:|");
     for &n in &args.envs {
         let ticks = (args.agent_steps / n as u64).max(10);
-        let before = resident_bytes();
         let mut run = EvalRun::with_plugins(
             RunSpec {
                 preset: preset.clone(),
@@ -84,13 +87,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
             },
             add_tick_profiler,
         );
-        let memory = match (before, resident_bytes()) {
-            (Some(b), Some(a)) => Some((a - b).max(0.0) / n as f64),
-            _ => None,
-        };
         for _ in 0..(ticks / 10).max(2) {
             run.tick();
         }
+        let resident = resident_bytes();
+        if n == 1 {
+            baseline = resident;
+        }
+        let memory = match (baseline, resident) {
+            (Some(b), Some(a)) if n > 1 => Some((a - b).max(0.0) / (n - 1) as f64),
+            _ => None,
+        };
         *run.app_mut().world_mut().resource_mut::<TickProfile>() = TickProfile::default();
         let t0 = Instant::now();
         for _ in 0..ticks {
@@ -110,6 +117,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             agent_steps_per_s: (n as u64 * ticks) as f64 / secs,
             us_per_tick: secs * 1e6 / ticks as f64,
             phases,
+            resident_bytes: resident,
             memory_per_env_bytes: memory,
         };
         let pct = |k: &str| 100.0 * r.phases[k];

@@ -247,6 +247,10 @@ pub struct ExpertSettings {
     pub dead_end_length: f32,
     /// Clearance kept on the way to a goal, added to the body radius.
     pub goal_margin: f32,
+    /// An open direction at least this far to the followed side is a branch to take, degrees.
+    pub branch_angle_deg: f32,
+    /// While exploring, a direction this close to straight ahead means "go straight", degrees.
+    pub explore_deadband_deg: f32,
     /// Candidate directions are this far apart.
     pub candidate_step_deg: f32,
     /// Candidates span this far to each side of the heading.
@@ -257,10 +261,12 @@ impl Default for ExpertSettings {
     fn default() -> Self {
         Self {
             side: WallSide::Right,
-            explore_margin: 1.5,
-            open_length: 10.0,
+            explore_margin: 0.5,
+            open_length: 14.0,
             open_fraction: 0.9,
             dead_end_length: 1.0,
+            explore_deadband_deg: 7.5,
+            branch_angle_deg: 30.0,
             goal_margin: 0.15,
             candidate_step_deg: 5.0,
             candidate_span_deg: 90.0,
@@ -403,6 +409,12 @@ impl Preset {
         }
         if !(x.dead_end_length >= 0.0 && x.dead_end_length < x.open_length) {
             return bad("expert.dead_end_length", x.dead_end_length.to_string(), "must be in [0, open_length)");
+        }
+        if !(0.0..=90.0).contains(&x.branch_angle_deg) {
+            return bad("expert.branch_angle_deg", x.branch_angle_deg.to_string(), "must be in [0, 90]");
+        }
+        if !(0.0..=45.0).contains(&x.explore_deadband_deg) {
+            return bad("expert.explore_deadband_deg", x.explore_deadband_deg.to_string(), "must be in [0, 45]");
         }
         if !(x.candidate_step_deg >= 0.5 && x.candidate_step_deg <= 45.0) {
             return bad("expert.candidate_step_deg", x.candidate_step_deg.to_string(), "must be in [0.5, 45]");

@@ -12,9 +12,10 @@
 //!    go straight before touching one of them.
 //! 2. Goal in view: head straight for it when the body fits along the way (a tight margin, so a
 //!    goal against a wall can be touched); otherwise keep exploring until the angle opens up.
-//! 3. Otherwise follow a wall: take the direction furthest to the followed side whose free length
-//!    (with a wide margin) is long enough. That traces the wall at a steady distance, turns
-//!    corners early, and turns away in place at a dead end.
+//! 3. Otherwise explore: among the directions along which the body (with a wide margin) reaches
+//!    nearly as far as along any, take the one nearest the followed side. In a corridor that
+//!    heads for the far end and cuts corners; at a fork it takes the branch on the followed side
+//!    (a wall follower's rule with a long look-ahead); at a dead end it turns away in place.
 //! 4. Turn toward the chosen direction when it is more than half a turn step away; else forward.
 
 use bevy_ecs::prelude::*;
@@ -99,10 +100,8 @@ pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32
     for p in points {
         let along = p.dot(dir);
         if along <= 0.0 || along > horizon + radius {
-            // Behind us the body never goes; past the horizon it does not matter.
-            if p.length_squared() < r2 {
-                return 0.0;
-            }
+            // Moving away from a point never brings the body closer to it; past the horizon it
+            // does not matter.
             continue;
         }
         let side = p.perp_dot(dir);
@@ -120,8 +119,8 @@ pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32
 ///
 /// Turning back right after a turn the other way is refused: the sampled rays see a wall a
 /// little differently at each heading, and without this rule two headings 5 degrees apart can
-/// each point at the other forever. Instead the agent steps forward when the way ahead is clear,
-/// or keeps turning as it was.
+/// each point at the other forever. The agent steps forward instead when it safely can, which
+/// changes the view; otherwise it keeps turning the way it was.
 pub fn expert_action(
     lidar: &Lidar,
     camera: &Camera,
@@ -138,13 +137,15 @@ pub fn expert_action(
         return proposed;
     }
     let radius = preset.agent.radius;
-    if free_length(&scratch.obstacles, Vec2::X, radius + 0.3, 1.0) >= 1.0 {
+    let step = preset.agent.forward_step;
+    if free_length(&scratch.obstacles, Vec2::X, radius + 0.05, 2.0 * step) >= 2.0 * step {
         Action::Forward
     } else {
         previous
     }
 }
 
+/// The rule's choice for this observation alone.
 fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> Action {
     let settings = &preset.expert;
     perceive(lidar, camera, preset, scratch);
@@ -166,8 +167,19 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         // the goal first wins, so only what lies before it can block.
         let tight = radius + settings.goal_margin;
         let clear = free_length(&scratch.obstacles, unit(goal.bearing_deg), tight, goal.distance);
-        if clear >= (goal.distance - tight - 0.3).max(0.0) {
-            return steer(goal.bearing_deg);
+        // Close to the goal the margin's slack would let a wall beside it through: there the
+        // bare body must reach the goal's face before touching anything else.
+        let touch = free_length(&scratch.obstacles, unit(goal.bearing_deg), radius + 0.02, goal.distance);
+        if clear >= (goal.distance - tight - 0.3).max(0.0) && touch >= goal.distance - radius - 0.1 {
+            // Far away, a small bearing error still brings the body onto the goal: go straight
+            // on while the goal would pass within half a radius of the body's centre and the
+            // way straight ahead is as clear as the way to the goal (else a wall beside the
+            // goal could be touched first).
+            let miss = (goal.distance + radius) * goal.bearing_deg.to_radians().sin().abs();
+            let on_course = goal.bearing_deg.abs() <= half_step
+                || (miss <= 0.5 * radius
+                    && free_length(&scratch.obstacles, Vec2::X, tight, goal.distance) >= clear - 0.05);
+            return if on_course { Action::Forward } else { steer(goal.bearing_deg) };
         }
         // Blocked: go around, along the open direction nearest the goal's bearing.
         let need = (goal.distance - tight).clamp(0.2, 2.0);
@@ -185,19 +197,38 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         WallSide::Right => 1.0,
         WallSide::Left => -1.0,
     };
-    // From the followed side toward the other: the first open direction wins.
-    for k in (-steps..=steps).rev() {
-        let bearing = sign * k as f32 * settings.candidate_step_deg;
-        let open = free_length(&scratch.obstacles, unit(bearing), inflated, settings.open_length);
-        if open >= settings.open_length {
-            return steer(bearing);
-        }
+    // How far the inflated body could go along each candidate, from the followed side over.
+    let reach: Vec<(f32, f32)> = (-steps..=steps)
+        .rev()
+        .map(|k| {
+            let bearing = sign * k as f32 * settings.candidate_step_deg;
+            (bearing, free_length(&scratch.obstacles, unit(bearing), inflated, settings.open_length))
+        })
+        .collect();
+    let best = reach.iter().map(|r| r.1).fold(0.0f32, f32::max);
+    if best < settings.dead_end_length {
+        // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
+        return match settings.side {
+            WallSide::Right => Action::Left,
+            WallSide::Left => Action::Right,
+        };
     }
-    // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
-    match settings.side {
-        WallSide::Right => Action::Left,
-        WallSide::Left => Action::Right,
+    // The direction nearest the followed side among those that reach (almost) as far as any.
+    let threshold = settings.open_fraction * best;
+    let bearing = reach.iter().find(|r| r.1 >= threshold).map_or(0.0, |r| r.0);
+    // A branch well to the followed side is taken (the wall follower's rule). Short of that,
+    // keep going while straight ahead reaches as far: long straight legs, no dithering.
+    let toward_side = sign * bearing;
+    if toward_side < settings.branch_angle_deg
+        && free_length(&scratch.obstacles, Vec2::X, inflated, settings.open_length) >= threshold
+    {
+        return Action::Forward;
     }
+    // One turn step off is noise in the sampled scan, not a reason to turn.
+    if bearing.abs() <= settings.explore_deadband_deg {
+        return Action::Forward;
+    }
+    steer(bearing)
 }
 
 /// Writes the expert's action for every agent with [`Driver::Expert`] in a running episode.
