@@ -5,7 +5,9 @@ use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_core::{Driver, EpisodeEnded, Preset, SimTick, TickSystems};
 use cavenav_judge::EpisodeLog;
-use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Suite};
+use cavenav_world::{
+    spawn_environments, start_next_episodes, EpisodePlan, Generator, MapSource, Suite,
+};
 use std::time::{Duration, Instant};
 
 use crate::HeadlessPlugins;
@@ -27,6 +29,16 @@ pub struct RunSpec {
     pub driver: Driver,
 }
 
+/// The settings a suite's episodes run under: `preset`, except that on generated caves the
+/// expert explores as `caves.expert_explore` says.
+pub fn suite_preset(suite: &Suite, preset: &Preset) -> Preset {
+    let mut preset = preset.clone();
+    if matches!(suite.source, MapSource::Generated(Generator::Caves)) {
+        preset.expert.explore = preset.caves.expert_explore;
+    }
+    preset
+}
+
 /// A headless App running a [`RunSpec`].
 pub struct EvalRun {
     app: App,
@@ -44,7 +56,7 @@ impl EvalRun {
     /// before the environments are spawned.
     pub fn with_plugins(spec: RunSpec, extend: impl FnOnce(&mut App)) -> Self {
         let mut app = App::new();
-        app.insert_resource(spec.preset);
+        app.insert_resource(suite_preset(&spec.suite, &spec.preset));
         app.add_plugins(HeadlessPlugins);
         extend(&mut app);
         app.finish();

@@ -115,17 +115,20 @@ pub struct CavesSettings {
     pub start_clearance: u32,
     /// Step limit of an episode on a cave map (an explorer must search, so more than winding).
     pub max_steps: u32,
+    /// How the scripted expert explores caves (overrides `expert.explore` on this suite).
+    pub expert_explore: Explore,
 }
 
 impl Default for CavesSettings {
     fn default() -> Self {
         Self {
-            fill: 0.45,
+            fill: 0.55,
             smoothing: 5,
             tunnel_width: 5,
             min_region: 60,
             start_clearance: 2,
             max_steps: 6000,
+            expert_explore: Explore::WallFollow,
         }
     }
 }
@@ -231,12 +234,31 @@ pub enum WallSide {
     Right,
 }
 
+/// How the scripted expert explores when the goal is not in view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Explore {
+    /// Head for the farthest open space, taking branches on the followed side: efficient in
+    /// corridors.
+    Farthest,
+    /// Follow the wall on the followed side: systematic in caves with branches and dead ends.
+    WallFollow,
+}
+
 /// Tuning of the scripted expert (cells and degrees).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExpertSettings {
     /// The wall to follow.
     pub side: WallSide,
+    /// How to explore while the goal is out of sight.
+    pub explore: Explore,
+    /// Wall following: clearance kept from walls, beyond the body radius.
+    pub wall_margin: f32,
+    /// Wall following: how far along a direction the body must fit for it to count as open.
+    pub wall_lookahead: f32,
+    /// Wall following: a wall within this distance of the inflated body counts as "beside".
+    pub wall_search: f32,
     /// Clearance kept from walls while exploring, added to the body radius.
     pub explore_margin: f32,
     /// How far ahead directions are compared (the look-ahead), cells.
@@ -261,6 +283,10 @@ impl Default for ExpertSettings {
     fn default() -> Self {
         Self {
             side: WallSide::Right,
+            explore: Explore::Farthest,
+            wall_margin: 0.4,
+            wall_lookahead: 2.5,
+            wall_search: 2.0,
             explore_margin: 0.5,
             open_length: 14.0,
             open_fraction: 0.9,
@@ -394,6 +420,9 @@ impl Preset {
         }
         let x = &self.expert;
         for (key, v) in [
+            ("expert.wall_margin", x.wall_margin),
+            ("expert.wall_lookahead", x.wall_lookahead),
+            ("expert.wall_search", x.wall_search),
             ("expert.explore_margin", x.explore_margin),
             ("expert.goal_margin", x.goal_margin),
         ] {

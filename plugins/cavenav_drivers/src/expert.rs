@@ -20,7 +20,7 @@
 
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Camera, Driver, Episode, EpisodeStatus, InEnv, Lidar, Preset, WallSide,
+    Action, Agent, Camera, Driver, Episode, EpisodeStatus, Explore, InEnv, Lidar, Preset, WallSide,
 };
 use glam::Vec2;
 use rayon::prelude::*;
@@ -192,6 +192,22 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         }
     }
 
+    match settings.explore {
+        Explore::Farthest => explore_farthest(scratch, preset, steps, steer),
+        Explore::WallFollow => explore_wall(scratch, preset, steps, steer),
+    }
+}
+
+/// Heads for the farthest open space, preferring branches on the followed side (see the module
+/// doc, rule 3).
+fn explore_farthest(
+    scratch: &Perception,
+    preset: &Preset,
+    steps: i32,
+    steer: impl Fn(f32) -> Action,
+) -> Action {
+    let settings = &preset.expert;
+    let radius = preset.agent.radius;
     let inflated = radius + settings.explore_margin;
     let sign = match settings.side {
         WallSide::Right => 1.0,
@@ -229,6 +245,52 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         return Action::Forward;
     }
     steer(bearing)
+}
+
+/// A wall follower: keeps the followed wall beside it at about `radius + wall_margin`, wraps
+/// around corners toward that side, turns away from walls ahead, and goes straight to find a
+/// wall when none is near. Complete on caves without loops around islands.
+fn explore_wall(
+    scratch: &Perception,
+    preset: &Preset,
+    steps: i32,
+    steer: impl Fn(f32) -> Action,
+) -> Action {
+    let settings = &preset.expert;
+    let radius = preset.agent.radius;
+    let inflated = radius + settings.wall_margin;
+    let sign = match settings.side {
+        WallSide::Right => 1.0,
+        WallSide::Left => -1.0,
+    };
+    let away = match settings.side {
+        WallSide::Right => Action::Left,
+        WallSide::Left => Action::Right,
+    };
+    let look = settings.wall_lookahead;
+    // Is there a wall on the followed side, near enough to follow?
+    let near_wall = scratch
+        .obstacles
+        .iter()
+        .any(|p| sign * p.y > 0.0 && p.length() <= inflated + settings.wall_search);
+    if !near_wall {
+        return if free_length(&scratch.obstacles, Vec2::X, inflated, look) >= look {
+            Action::Forward
+        } else {
+            away
+        };
+    }
+    // The direction nearest the followed side along which the body, kept `wall_margin` off the
+    // walls, can go `wall_lookahead` cells.
+    let bearing = (-steps..=steps)
+        .rev()
+        .map(|k| sign * k as f32 * settings.candidate_step_deg)
+        .find(|b| free_length(&scratch.obstacles, unit(*b), inflated, look) >= look);
+    match bearing {
+        Some(b) if b.abs() <= settings.explore_deadband_deg => Action::Forward,
+        Some(b) => steer(b),
+        None => away,
+    }
 }
 
 /// Writes the expert's action for every agent with [`Driver::Expert`] in a running episode.
