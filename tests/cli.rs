@@ -117,3 +117,39 @@ fn map_command_writes_text_and_png() {
     let err = fails(&["map", "--generator", "spiral", "--out", dir.path().join("x.txt").to_str().unwrap()]);
     assert!(err.contains("spiral") && err.contains("winding"), "{err}");
 }
+
+#[test]
+fn gpu_sensors_give_the_same_report_as_cpu() {
+    // Skips loudly without an adapter, unless CAVENAV_REQUIRE_GPU=1 (as in CI).
+    if cavenav_gpu::testing::gpu_or_skip("gpu_sensors_give_the_same_report_as_cpu").is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut reports = Vec::new();
+    for sensors in ["cpu", "gpu"] {
+        let json = dir.path().join(format!("{sensors}.json"));
+        let out = cavenav(&[
+            "eval", "--driver", "expert", "--suite", "test2,random", "--episodes", "4", "--envs", "4",
+            "--sensors", sensors, "--json", json.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{sensors}: {}", stderr(&out));
+        reports.push(std::fs::read(&json).unwrap());
+    }
+    assert!(reports[0] == reports[1], "--sensors gpu and cpu reports differ");
+}
+
+#[test]
+fn same_command_gives_a_byte_identical_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut reports = Vec::new();
+    for (i, envs) in ["1", "3"].iter().enumerate() {
+        let json = dir.path().join(format!("r{i}.json"));
+        let out = cavenav(&[
+            "eval", "--suite", "test1,caves", "--episodes", "3", "--envs", envs, "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        reports.push(std::fs::read(&json).unwrap());
+    }
+    assert!(reports[0] == reports[1], "reports differ between --envs 1 and --envs 3");
+}

@@ -29,6 +29,10 @@ pub struct BenchArgs {
     /// Preset: a built-in name (paper) or a TOML file.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
+    /// when there is one, else the CPU). The results are the same.
+    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
+    pub sensors: cavenav_gpu::SensorChoice,
     /// Write the figures as JSON here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -69,6 +73,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     ensure!(args.agent_steps >= 1, "--agent-steps must be at least 1");
     let preset = assets::load_preset(&args.preset)?;
     let suite = suites::resolve_suite(&args.suite, &preset)?;
+    super::check_sensors(args.sensors)?;
     let mut runs = Vec::new();
     let mut baseline = None;
     println!("| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |");
@@ -85,7 +90,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 envs: n,
                 driver: args.driver.into(),
             },
-            add_tick_profiler,
+            |app| {
+                super::add_sensors(app, args.sensors);
+                add_tick_profiler(app);
+            },
         );
         for _ in 0..(ticks / 10).max(2) {
             run.tick();

@@ -30,6 +30,10 @@ pub struct EvalArgs {
     /// Preset: a built-in name (paper) or a TOML file.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
+    /// when there is one, else the CPU). The results are the same.
+    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
+    pub sensors: cavenav_gpu::SensorChoice,
     /// Also write the report as JSON here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -40,6 +44,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
     ensure!(args.envs >= 1, "--envs must be at least 1");
     let preset = assets::load_preset(&args.preset)?;
+    super::check_sensors(args.sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
     let started = std::time::Instant::now();
@@ -47,14 +52,15 @@ pub fn run(args: EvalArgs) -> Result<()> {
     for suite in suites {
         let bar = progress(args.episodes, &suite.name);
         let (name, max_steps) = (suite.name.clone(), suite.max_steps);
-        let run = EvalRun::new(RunSpec {
+        let spec = RunSpec {
             preset: preset.clone(),
             suite,
             seed: args.seed,
             episodes: (0..args.episodes).collect(),
             envs: args.envs,
             driver,
-        });
+        };
+        let run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, args.sensors));
         let results = run.run(|done| bar.set_position(done as u64));
         bar.finish_and_clear();
         reports.push(SuiteReport::new(&name, max_steps, results));

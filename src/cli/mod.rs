@@ -7,6 +7,7 @@ mod render;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
+use cavenav_gpu::SensorChoice;
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Cave navigation: simulate, teach, learn, and judge robots that look for a target in caves.
@@ -52,6 +53,25 @@ impl From<DriverArg> for cavenav_core::Driver {
             DriverArg::Expert => cavenav_core::Driver::Expert,
             DriverArg::Oracle => cavenav_core::Driver::Oracle,
         }
+    }
+}
+
+/// Checks that the sensor backend asked for can be had: `gpu` without a usable adapter is an
+/// error here, before any work starts; `auto` and `cpu` always can.
+pub(crate) fn check_sensors(choice: SensorChoice) -> Result<()> {
+    if choice == SensorChoice::Gpu {
+        let gpu = cavenav_gpu::GpuSensors::new()
+            .context("--sensors gpu: no usable GPU (try --sensors auto or cpu)")?;
+        eprintln!("sensors: GPU on {}", gpu.adapter());
+    }
+    Ok(())
+}
+
+/// Adds the sensor backend to a run's App: the CPU caster is always there; `gpu` and `auto`
+/// add the wgpu caster, which takes over when it opens (`auto` falls back to the CPU, logged).
+pub(crate) fn add_sensors(app: &mut bevy_app::App, choice: SensorChoice) {
+    if choice != SensorChoice::Cpu {
+        app.add_plugins(cavenav_gpu::GpuSensorsPlugin { choice });
     }
 }
 

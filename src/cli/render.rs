@@ -38,6 +38,10 @@ pub struct RenderArgs {
     /// Preset: a built-in name (paper) or a TOML file.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
+    /// when there is one, else the CPU). The results are the same.
+    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
+    pub sensors: cavenav_gpu::SensorChoice,
     /// Camera image scale (nearest neighbour).
     #[arg(long, default_value_t = 4)]
     pub scale: u32,
@@ -61,16 +65,18 @@ pub fn run(args: RenderArgs) -> Result<()> {
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
         _ => bail!("give either --suite or --map"),
     };
+    super::check_sensors(args.sensors)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let mut run = EvalRun::new(RunSpec {
+    let spec = RunSpec {
         preset: preset.clone(),
         suite,
         seed: args.seed,
         episodes: vec![args.episode],
         envs: 1,
         driver: args.driver.into(),
-    });
+    };
+    let mut run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, args.sensors));
     let mut path = Vec::new();
     let mut frames = 0;
     for step in 0..args.steps {

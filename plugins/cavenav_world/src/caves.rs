@@ -314,11 +314,14 @@ mod tests {
 
     #[test]
     fn caves_are_caves_not_rooms() {
-        // A real cave: a good share of free floor, and wall islands the agent can drive around
-        // (loops): wall components that do not touch the border.
+        // With an open fill (0.45) a real cave: a good share of free floor, and wall islands the
+        // agent can drive around (loops): wall components that do not touch the border.
+        // (The paper preset's tunnel caves, fill 0.55, are checked in `tunnel_caves_branch`.)
+        let mut preset = Preset::paper();
+        preset.caves.fill = 0.45;
         let mut with_islands = 0;
         for seed in 0..20 {
-            let m = cave(seed).map;
+            let m = generate_caves(&preset, seed).unwrap().map;
             let free = m.free_cells().count() as f32 / (m.width() * m.height()) as f32;
             assert!((0.25..0.75).contains(&free), "seed {seed}: free share {free}");
             let walls: Vec<bool> = m.cells().iter().map(|c| *c == Cell::Wall).collect();
@@ -336,6 +339,17 @@ mod tests {
             }
         }
         assert!(with_islands >= 15, "only {with_islands} of 20 caves have a loop");
+    }
+
+    #[test]
+    fn tunnel_caves_branch() {
+        // The default caves: sparse chambers that the generator had to join with tunnels.
+        for seed in 0..10 {
+            let m = cave(seed).map;
+            let free = m.free_cells().count() as f32 / (m.width() * m.height()) as f32;
+            assert!((0.1..0.5).contains(&free), "seed {seed}: free share {free}");
+            assert!(cave(seed).tunnels >= 1, "seed {seed}: no tunnel joined anything");
+        }
     }
 
     #[test]
