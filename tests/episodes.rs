@@ -34,7 +34,7 @@ fn spec(driver: Driver, episodes: u64) -> RunSpec {
     }
 }
 
-fn agent<'w>(run: &'w mut EvalRun) -> (Pose, Lidar, Camera) {
+fn agent(run: &mut EvalRun) -> (Pose, Lidar, Camera) {
     let world = run.app_mut().world_mut();
     let mut q = world.query_filtered::<(&Pose, &Lidar, &Camera), With<Agent>>();
     let (p, l, c) = q.single(world).unwrap();

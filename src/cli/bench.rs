@@ -71,6 +71,10 @@ fn resident_bytes() -> Option<f64> {
 pub fn run(args: BenchArgs) -> Result<()> {
     ensure!(!args.envs.is_empty() && args.envs.iter().all(|&n| n >= 1), "--envs needs counts >= 1");
     ensure!(args.agent_steps >= 1, "--agent-steps must be at least 1");
+    anyhow::ensure!(
+        args.driver != DriverArg::Policy,
+        "--driver policy needs a model, which `cavenav bench` does not load yet: use `cavenav eval --driver policy --model FILE`"
+    );
     let preset = assets::load_preset(&args.preset)?;
     let suite = suites::resolve_suite(&args.suite, &preset)?;
     super::check_sensors(args.sensors)?;

@@ -1,8 +1,10 @@
 //! `cavenav eval`: Monte-Carlo evaluation.
 
-use anyhow::{ensure, Result};
+use anyhow::{bail, ensure, Context, Result};
+use cavenav_core::Preset;
+use cavenav_policy::{Checkpoint, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel};
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::{progress, DriverArg};
 use crate::report::{EvalReport, SuiteReport, REPORT_SCHEMA};
@@ -15,6 +17,14 @@ pub struct EvalArgs {
     /// Who drives.
     #[arg(long, value_enum, default_value = "expert")]
     pub driver: DriverArg,
+    /// The network that drives with `--driver policy`: a checkpoint written by cavenav
+    /// (safetensors). Its camera and LiDAR shapes must be the preset's.
+    #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
+    pub model: Option<PathBuf>,
+    /// With `--driver policy`: move forward whenever the last four actions alternate left and
+    /// right, as the authors' evaluator does (off: the network alone decides).
+    #[arg(long)]
+    pub nudge_oscillation: bool,
     /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
     #[arg(long, default_value = "test1,test2,test3,random,caves")]
     pub suite: String,
@@ -47,6 +57,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     super::check_sensors(args.sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
+    let policy = policy_plugin(&args, &preset)?;
     let started = std::time::Instant::now();
     let mut reports = Vec::new();
     for suite in suites {
@@ -60,7 +71,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
             envs: args.envs,
             driver,
         };
-        let run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, args.sensors));
+        let run = EvalRun::with_plugins(spec, |app| {
+            super::add_sensors(app, args.sensors);
+            if let Some((model, plugin)) = &policy {
+                app.insert_resource(model.clone());
+                app.add_plugins(plugin.clone());
+            }
+        });
         let results = run.run(|done| bar.set_position(done as u64));
         bar.finish_and_clear();
         reports.push(SuiteReport::new(&name, max_steps, results));
@@ -79,4 +96,33 @@ pub fn run(args: EvalArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// The model and driver plugin of `--driver policy` (`None` for other drivers, which must not
+/// be given `--model` or `--nudge-oscillation`).
+fn policy_plugin(args: &EvalArgs, preset: &Preset) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
+    let Some(path) = &args.model else {
+        ensure!(args.driver != DriverArg::Policy, "--driver policy needs --model FILE");
+        ensure!(!args.nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
+        return Ok(None);
+    };
+    if args.driver != DriverArg::Policy {
+        bail!(
+            "--model is only used with --driver policy (the driver is {})",
+            cavenav_core::Driver::from(args.driver).name()
+        );
+    }
+    let model = load_model(path, preset)?;
+    let settings = PolicyDriverSettings { nudge_oscillation: args.nudge_oscillation, ..Default::default() };
+    Ok(Some((model, PolicyDriverPlugin { settings })))
+}
+
+/// Loads a checkpoint once (the Apps of all suites share it) and checks it against the preset.
+fn load_model(path: &Path, preset: &Preset) -> Result<PolicyModel> {
+    let checkpoint = Checkpoint::load(path).context("cannot load the --model checkpoint")?;
+    let net = checkpoint.net;
+    let summary = format!("`{}`, {} parameters", net.config().name, net.num_params());
+    let model = PolicyModel::new(net, preset).with_context(|| format!("--model {}", path.display()))?;
+    eprintln!("policy: {} ({summary})", path.display());
+    Ok(model)
 }

@@ -1,9 +1,11 @@
 //! Subcommands of `cavenav`, one file each.
 
 mod bench;
+mod collect;
 mod eval;
 mod map;
 mod render;
+mod train;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -36,6 +38,10 @@ pub enum Command {
     Map(map::MapArgs),
     /// Measure simulation speed (agent-steps per second) at several environment counts.
     Bench(bench::BenchArgs),
+    /// Record demonstrations (observation, action) of a scripted driver into a dataset.
+    Collect(collect::CollectArgs),
+    /// Train the policy network on a dataset (behaviour cloning); writes a checkpoint.
+    Train(train::TrainArgs),
 }
 
 /// Drivers selectable on the command line.
@@ -45,6 +51,8 @@ pub enum DriverArg {
     Expert,
     /// The planner that knows the map and the goal.
     Oracle,
+    /// A trained network (`--model FILE`), from the agent's own camera and LiDAR.
+    Policy,
 }
 
 impl From<DriverArg> for cavenav_core::Driver {
@@ -52,6 +60,7 @@ impl From<DriverArg> for cavenav_core::Driver {
         match d {
             DriverArg::Expert => cavenav_core::Driver::Expert,
             DriverArg::Oracle => cavenav_core::Driver::Oracle,
+            DriverArg::Policy => cavenav_core::Driver::Policy,
         }
     }
 }
@@ -90,6 +99,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render::run(args),
         Command::Map(args) => map::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Collect(args) => collect::run(args),
+        Command::Train(args) => train::run(args),
     }
 }
 

@@ -59,6 +59,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
     ensure!(args.every >= 1, "--every must be at least 1");
     ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
     ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
+    anyhow::ensure!(
+        args.driver != DriverArg::Policy,
+        "--driver policy needs a model, which `cavenav render` does not load yet: use `cavenav eval --driver policy --model FILE`"
+    );
     let preset = assets::load_preset(&args.preset)?;
     let suite = match (&args.suite, &args.map) {
         (Some(name), None) => suites::resolve_suite(name, &preset)?,

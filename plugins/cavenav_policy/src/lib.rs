@@ -4,6 +4,7 @@ mod checkpoint;
 mod config;
 mod conv;
 mod dense;
+mod driver;
 mod error;
 mod grad;
 mod input;
@@ -17,6 +18,10 @@ pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
 pub use config::{FlopCount, InputNormalization, ModelConfig, ParamSpec};
 pub use conv::{Activation, Conv2dSpec, ConvGeometry, Padding, Shape4, conv2d};
 pub use dense::{DenseSpec, Shape2, dense};
+pub use driver::{
+    NUDGE_WINDOW, PolicyDriverError, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel,
+    PolicyScratch, alternates_turns, check_fits, decide_policy,
+};
 pub use error::PolicyError;
 pub use input::{ImageData, InputBatch, Predictions};
 pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
@@ -26,7 +31,7 @@ pub use train::{StepStats, TrainConfig};
 /// The usual imports for running and training a policy.
 pub mod prelude {
     pub use crate::{
-        Checkpoint, ImageData, InputBatch, InputNormalization, ModelConfig, PolicyError, PolicyNet,
-        Predictions, TrainConfig,
+        Checkpoint, ImageData, InputBatch, InputNormalization, ModelConfig, PolicyDriverPlugin,
+        PolicyDriverSettings, PolicyError, PolicyModel, PolicyNet, Predictions, TrainConfig,
     };
 }
