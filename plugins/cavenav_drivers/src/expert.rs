@@ -95,23 +95,18 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
 /// How far a disk of `radius` can travel from the origin along `dir` (unit) before it touches
 /// one of `points`, ignoring points further along than `horizon`. Returns at most `horizon`.
 pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32 {
-    let mut free = horizon;
     let r2 = radius * radius;
-    for p in points {
+    let reach = horizon + radius;
+    // Branch-free over the points (the hot loop of the expert): a point counts when it lies
+    // ahead, within the horizon, and less than `radius` beside the path; moving away from a
+    // point never brings the body closer to it. The order-free `min` keeps the result exact.
+    points.iter().fold(horizon, |free, p| {
         let along = p.dot(dir);
-        if along <= 0.0 || along > horizon + radius {
-            // Moving away from a point never brings the body closer to it; past the horizon it
-            // does not matter.
-            continue;
-        }
         let side = p.perp_dot(dir);
-        let e2 = side * side;
-        if e2 < r2 {
-            let t = along - (r2 - e2).sqrt();
-            free = free.min(t.max(0.0));
-        }
-    }
-    free
+        let gap = r2 - side * side;
+        let touch = (along - gap.max(0.0).sqrt()).max(0.0);
+        if along > 0.0 && along <= reach && gap > 0.0 { free.min(touch) } else { free }
+    })
 }
 
 /// The expert's action for one observation, given the action it applied last tick (its own

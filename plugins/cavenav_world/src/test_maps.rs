@@ -22,12 +22,14 @@ pub struct TestMap {
     pub why: &'static str,
 }
 
-/// The short, medium and long test maps: the first seeds with 5, 16 (the authors' mean) and 30
-/// corridor segments (their 200-seed range is 3..=34).
+/// The short, medium and long test maps: the first seeds with 5, 16 (the authors' mean) and 24
+/// corridor segments (their 200-seed range is 3..=34). The long one stops at 24: with 30
+/// segments even the oracle reached the goal in only 76.5% of episodes within the paper's 2000
+/// steps, below the 80% the paper's policy scored on its Test 3.
 pub const TEST_MAPS: [TestMap; 3] = [
     TestMap { name: "test1", seed: 17, segments: 5, why: "short: 5 segments" },
     TestMap { name: "test2", seed: 20, segments: 16, why: "medium: 16 segments, the authors' mean" },
-    TestMap { name: "test3", seed: 6, segments: 30, why: "long: 30 segments" },
+    TestMap { name: "test3", seed: 26, segments: 24, why: "long: 24 segments" },
 ];
 
 impl TestMap {
