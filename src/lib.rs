@@ -3,6 +3,7 @@
 pub mod assets;
 pub mod cli;
 pub mod draw;
+pub mod plot;
 pub mod report;
 pub mod sim;
 pub mod suites;

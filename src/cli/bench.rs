@@ -30,9 +30,10 @@ pub struct BenchArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
-    /// when there is one, else the CPU). The results are the same.
-    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
-    pub sensors: cavenav_gpu::SensorChoice,
+    /// when there is one, else the CPU). The results are the same. Default: the preset's
+    /// `sensors.backend` (cpu in `paper`).
+    #[arg(long, value_name = "BACKEND")]
+    pub sensors: Option<cavenav_gpu::SensorChoice>,
     /// Write the figures as JSON here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -77,7 +78,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     let preset = assets::load_preset(&args.preset)?;
     let suite = suites::resolve_suite(&args.suite, &preset)?;
-    super::check_sensors(args.sensors)?;
+    let sensors = super::resolve_sensors(args.sensors, &preset);
+    super::check_sensors(sensors)?;
     let mut runs = Vec::new();
     let mut baseline = None;
     println!("| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |");
@@ -95,7 +97,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 driver: args.driver.into(),
             },
             |app| {
-                super::add_sensors(app, args.sensors);
+                super::add_sensors(app, sensors);
                 add_tick_profiler(app);
             },
         );

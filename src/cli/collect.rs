@@ -69,9 +69,9 @@ pub struct CollectArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto. The data are
-    /// the same.
-    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
-    pub sensors: cavenav_gpu::SensorChoice,
+    /// the same. Default: the preset's `sensors.backend` (cpu in `paper`).
+    #[arg(long, value_name = "BACKEND")]
+    pub sensors: Option<cavenav_gpu::SensorChoice>,
     /// Dataset directory: created, or continued when it holds a dataset.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -116,7 +116,7 @@ pub fn run(args: CollectArgs) -> Result<()> {
         );
     }
     let preset = assets::load_preset(&args.preset)?;
-    super::check_sensors(args.sensors)?;
+    super::check_sensors(super::resolve_sensors(args.sensors, &preset))?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let started = Instant::now();
     let mut collected = Vec::new();
@@ -150,7 +150,7 @@ fn collect_suite(
         envs: args.envs,
         driver: args.driver.into(),
     };
-    let sensors = args.sensors;
+    let sensors = super::resolve_sensors(args.sensors, preset);
     let mut run = EvalRun::with_plugins(spec, |app| {
         super::add_sensors(app, sensors);
         app.add_plugins(plugin);

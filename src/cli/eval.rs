@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 
 use super::{progress, DriverArg};
-use crate::report::{EvalReport, SuiteReport, REPORT_SCHEMA};
+use crate::report::{EvalReport, PolicyInfo, Shard, SuiteReport, REPORT_SCHEMA};
 use crate::sim::{EvalRun, RunSpec};
 use crate::{assets, suites};
 
@@ -41,12 +41,21 @@ pub struct EvalArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
-    /// when there is one, else the CPU). The results are the same.
-    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
-    pub sensors: cavenav_gpu::SensorChoice,
+    /// when there is one, else the CPU). The results are the same. Default: the preset's
+    /// `sensors.backend` (cpu in `paper`).
+    #[arg(long, value_name = "BACKEND")]
+    pub sensors: Option<cavenav_gpu::SensorChoice>,
     /// Also write the report as JSON here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
+    /// Also write a report for people into this folder: report.json, report.md (the paper's
+    /// Table 2 with intervals and failures), success.svg and steps.svg.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Run only shard I of N: the episodes whose index % N == I (of every suite), for a job
+    /// array; `cavenav report merge` joins the N reports into the whole run's.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<Shard>,
 }
 
 /// Runs `cavenav eval`.
@@ -54,25 +63,35 @@ pub fn run(args: EvalArgs) -> Result<()> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
     ensure!(args.envs >= 1, "--envs must be at least 1");
     let preset = assets::load_preset(&args.preset)?;
-    super::check_sensors(args.sensors)?;
+    let sensors = super::resolve_sensors(args.sensors, &preset);
+    super::check_sensors(sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
     let policy = policy_plugin(&args, &preset)?;
+    let policy_info = args.model.as_deref().map(|path| policy_info(path, args.nudge_oscillation)).transpose()?;
+    let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
+    if let Some(shard) = args.shard {
+        eprintln!("shard {shard}: {} of {} episodes per suite", episodes.len(), args.episodes);
+    }
     let started = std::time::Instant::now();
     let mut reports = Vec::new();
     for suite in suites {
-        let bar = progress(args.episodes, &suite.name);
         let (name, max_steps) = (suite.name.clone(), suite.max_steps);
+        if episodes.is_empty() {
+            reports.push(SuiteReport::new(&name, max_steps, Vec::new()));
+            continue;
+        }
+        let bar = progress(episodes.len() as u64, &suite.name);
         let spec = RunSpec {
             preset: preset.clone(),
             suite,
             seed: args.seed,
-            episodes: (0..args.episodes).collect(),
+            episodes: episodes.clone(),
             envs: args.envs,
             driver,
         };
         let run = EvalRun::with_plugins(spec, |app| {
-            super::add_sensors(app, args.sensors);
+            super::add_sensors(app, sensors);
             if let Some((model, plugin)) = &policy {
                 app.insert_resource(model.clone());
                 app.add_plugins(plugin.clone());
@@ -85,8 +104,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let report = EvalReport {
         schema: REPORT_SCHEMA,
         driver: driver.name().into(),
+        policy: policy_info,
         preset: preset.name.clone(),
         seed: args.seed,
+        episodes: args.episodes,
+        shard: args.shard,
         suites: reports,
     };
     print!("{}", report.table());
@@ -95,7 +117,26 @@ pub fn run(args: EvalArgs) -> Result<()> {
         report.write_json(path)?;
         eprintln!("wrote {}", path.display());
     }
+    if let Some(dir) = &args.report {
+        report.write_dir(dir)?;
+        eprintln!("wrote {}/report.md, report.json, success.svg, steps.svg", dir.display());
+    }
     Ok(())
+}
+
+/// What the report records of the network: file name, content hash, nudge.
+fn policy_info(path: &Path, nudge_oscillation: bool) -> Result<PolicyInfo> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read --model {}", path.display()))?;
+    let hash = bytes
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+    Ok(PolicyInfo {
+        checkpoint: path
+            .file_name()
+            .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),
+        checkpoint_fnv1a64: format!("{hash:016x}"),
+        nudge_oscillation,
+    })
 }
 
 /// The model and driver plugin of `--driver policy` (`None` for other drivers, which must not

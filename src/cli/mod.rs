@@ -5,6 +5,7 @@ mod collect;
 mod eval;
 mod map;
 mod render;
+mod report;
 mod train;
 
 use anyhow::{Context, Result};
@@ -42,6 +43,8 @@ pub enum Command {
     Collect(collect::CollectArgs),
     /// Train the policy network on a dataset (behaviour cloning); writes a checkpoint.
     Train(train::TrainArgs),
+    /// Work with evaluation reports: merge the shards of a run, compare drivers.
+    Report(report::ReportArgs),
 }
 
 /// Drivers selectable on the command line.
@@ -63,6 +66,15 @@ impl From<DriverArg> for cavenav_core::Driver {
             DriverArg::Policy => cavenav_core::Driver::Policy,
         }
     }
+}
+
+/// The sensor backend of a run: `--sensors` when given, else the preset's `sensors.backend`.
+pub(crate) fn resolve_sensors(flag: Option<SensorChoice>, preset: &cavenav_core::Preset) -> SensorChoice {
+    flag.unwrap_or(match preset.sensors.backend {
+        cavenav_core::SensorBackendChoice::Cpu => SensorChoice::Cpu,
+        cavenav_core::SensorBackendChoice::Gpu => SensorChoice::Gpu,
+        cavenav_core::SensorBackendChoice::Auto => SensorChoice::Auto,
+    })
 }
 
 /// Checks that the sensor backend asked for can be had: `gpu` without a usable adapter is an
@@ -101,6 +113,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Collect(args) => collect::run(args),
         Command::Train(args) => train::run(args),
+        Command::Report(args) => report::run(args),
     }
 }
 

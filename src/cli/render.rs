@@ -39,9 +39,10 @@ pub struct RenderArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Sensor backend: cpu, gpu (wgpu compute; an error without a GPU) or auto (a hardware GPU
-    /// when there is one, else the CPU). The results are the same.
-    #[arg(long, default_value = "cpu", value_name = "BACKEND")]
-    pub sensors: cavenav_gpu::SensorChoice,
+    /// when there is one, else the CPU). The results are the same. Default: the preset's
+    /// `sensors.backend` (cpu in `paper`).
+    #[arg(long, value_name = "BACKEND")]
+    pub sensors: Option<cavenav_gpu::SensorChoice>,
     /// Camera image scale (nearest neighbour).
     #[arg(long, default_value_t = 4)]
     pub scale: u32,
@@ -69,7 +70,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
         _ => bail!("give either --suite or --map"),
     };
-    super::check_sensors(args.sensors)?;
+    let sensors = super::resolve_sensors(args.sensors, &preset);
+    super::check_sensors(sensors)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let spec = RunSpec {
@@ -80,7 +82,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         envs: 1,
         driver: args.driver.into(),
     };
-    let mut run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, args.sensors));
+    let mut run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, sensors));
     let mut path = Vec::new();
     let mut frames = 0;
     for step in 0..args.steps {

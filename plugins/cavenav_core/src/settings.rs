@@ -63,6 +63,29 @@ pub struct Preset {
     pub episode: EpisodeSettings,
     /// The scripted expert.
     pub expert: ExpertSettings,
+    /// Which ray caster renders the sensors.
+    pub sensors: SensorSettings,
+}
+
+/// Which ray caster renders the LiDAR and camera. Both give bit-identical readings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorBackendChoice {
+    /// The exact CPU ray caster.
+    #[default]
+    Cpu,
+    /// The wgpu compute caster; without a usable GPU, an error.
+    Gpu,
+    /// A hardware GPU when there is one, else the CPU (logged).
+    Auto,
+}
+
+/// Sensor rendering settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSettings {
+    /// The backend (`--sensors` on the command line overrides it).
+    pub backend: SensorBackendChoice,
 }
 
 /// Map size shared by the generators.
