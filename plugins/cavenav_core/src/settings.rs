@@ -312,7 +312,7 @@ impl Default for ExpertSettings {
             wall_search: 2.5,
             explore_margin: 0.35,
             open_length: 14.0,
-            open_fraction: 0.9,
+            open_fraction: 0.85,
             dead_end_length: 1.0,
             explore_deadband_deg: 7.5,
             branch_angle_deg: 45.0,
