@@ -193,6 +193,22 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
     }
 }
 
+/// `+1` when the followed wall is on the right (positive bearings), `-1` on the left.
+fn side_sign(side: WallSide) -> f32 {
+    match side {
+        WallSide::Right => 1.0,
+        WallSide::Left => -1.0,
+    }
+}
+
+/// The turn away from the followed wall.
+fn turn_away(side: WallSide) -> Action {
+    match side {
+        WallSide::Right => Action::Left,
+        WallSide::Left => Action::Right,
+    }
+}
+
 /// Heads for the farthest open space, preferring branches on the followed side (see the module
 /// doc, rule 3).
 fn explore_farthest(
@@ -204,10 +220,7 @@ fn explore_farthest(
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.explore_margin;
-    let sign = match settings.side {
-        WallSide::Right => 1.0,
-        WallSide::Left => -1.0,
-    };
+    let sign = side_sign(settings.side);
     // How far the inflated body could go along each candidate, from the followed side over.
     let reach: Vec<(f32, f32)> = (-steps..=steps)
         .rev()
@@ -219,10 +232,7 @@ fn explore_farthest(
     let best = reach.iter().map(|r| r.1).fold(0.0f32, f32::max);
     if best < settings.dead_end_length {
         // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
-        return match settings.side {
-            WallSide::Right => Action::Left,
-            WallSide::Left => Action::Right,
-        };
+        return turn_away(settings.side);
     }
     // The direction nearest the followed side among those that reach (almost) as far as any.
     let threshold = settings.open_fraction * best;
@@ -254,14 +264,8 @@ fn explore_wall(
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.wall_margin;
-    let sign = match settings.side {
-        WallSide::Right => 1.0,
-        WallSide::Left => -1.0,
-    };
-    let away = match settings.side {
-        WallSide::Right => Action::Left,
-        WallSide::Left => Action::Right,
-    };
+    let sign = side_sign(settings.side);
+    let away = turn_away(settings.side);
     let look = settings.wall_lookahead;
     // Is there a wall on the followed side, near enough to follow?
     let near_wall = scratch
