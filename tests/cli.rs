@@ -153,3 +153,32 @@ fn same_command_gives_a_byte_identical_report() {
     }
     assert!(reports[0] == reports[1], "reports differ between --envs 1 and --envs 3");
 }
+
+#[test]
+fn render_dumps_identical_frames_on_every_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut runs = Vec::new();
+    for run in ["a", "b"] {
+        let out_dir = dir.path().join(run);
+        let out = cavenav(&[
+            "render", "--suite", "random", "--episode", "2", "--steps", "30", "--every", "10",
+            "--out", out_dir.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&out_dir)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())
+            })
+            .collect();
+        files.sort();
+        runs.push(files);
+    }
+    let names: Vec<&str> = runs[0].iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        ["camera_00000.png", "camera_00010.png", "camera_00020.png", "topdown_00000.png", "topdown_00010.png", "topdown_00020.png"]
+    );
+    assert!(runs[0] == runs[1], "two renders of the same episode differ");
+}
