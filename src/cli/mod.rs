@@ -70,11 +70,7 @@ impl From<DriverArg> for cavenav_core::Driver {
 
 /// The sensor backend of a run: `--sensors` when given, else the preset's `sensors.backend`.
 pub(crate) fn resolve_sensors(flag: Option<SensorChoice>, preset: &cavenav_core::Preset) -> SensorChoice {
-    flag.unwrap_or(match preset.sensors.backend {
-        cavenav_core::SensorBackendChoice::Cpu => SensorChoice::Cpu,
-        cavenav_core::SensorBackendChoice::Gpu => SensorChoice::Gpu,
-        cavenav_core::SensorBackendChoice::Auto => SensorChoice::Auto,
-    })
+    flag.unwrap_or(preset.sensors.backend)
 }
 
 /// Checks that the sensor backend asked for can be had: `gpu` without a usable adapter is an

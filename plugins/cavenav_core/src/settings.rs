@@ -67,17 +67,43 @@ pub struct Preset {
     pub sensors: SensorSettings,
 }
 
-/// Which ray caster renders the LiDAR and camera. Both give bit-identical readings.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+/// Which ray caster renders the LiDAR and camera (`--sensors cpu|gpu|auto`). Both give
+/// bit-identical readings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
-pub enum SensorBackendChoice {
+pub enum SensorChoice {
     /// The exact CPU ray caster.
     #[default]
     Cpu,
     /// The wgpu compute caster; without a usable GPU, an error.
     Gpu,
-    /// A hardware GPU when there is one, else the CPU (logged).
+    /// A hardware GPU with compute shaders when there is one, else the CPU (logged). A software
+    /// adapter (llvmpipe) is not taken: the CPU caster is faster than it.
     Auto,
+}
+
+impl SensorChoice {
+    /// Lowercase name, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorChoice::Cpu => "cpu",
+            SensorChoice::Gpu => "gpu",
+            SensorChoice::Auto => "auto",
+        }
+    }
+}
+
+impl std::str::FromStr for SensorChoice {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "cpu" => Ok(SensorChoice::Cpu),
+            "gpu" => Ok(SensorChoice::Gpu),
+            "auto" => Ok(SensorChoice::Auto),
+            other => Err(format!("unknown sensor backend `{other}`: expected cpu, gpu or auto")),
+        }
+    }
 }
 
 /// Sensor rendering settings.
@@ -85,7 +111,7 @@ pub enum SensorBackendChoice {
 #[serde(deny_unknown_fields, default)]
 pub struct SensorSettings {
     /// The backend (`--sensors` on the command line overrides it).
-    pub backend: SensorBackendChoice,
+    pub backend: SensorChoice,
 }
 
 /// Map size shared by the generators.

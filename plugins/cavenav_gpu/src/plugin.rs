@@ -1,7 +1,6 @@
 //! The ECS side: choosing the backend, and the system that senses every running agent on the
 //! GPU in one dispatch per tick.
 
-use std::str::FromStr;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
@@ -14,43 +13,7 @@ use crate::cast::Want;
 use crate::error::GpuError;
 use crate::layout::AgentPose;
 use crate::sensors::GpuSensors;
-
-/// Which backend renders the sensors: the CLI's `--sensors cpu|gpu|auto`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub enum SensorChoice {
-    /// The CPU caster of `cavenav_sensors`.
-    Cpu,
-    /// The GPU caster; failing to open an adapter is an error.
-    Gpu,
-    /// The GPU when a hardware adapter with compute shaders exists, else the CPU. A software
-    /// adapter (llvmpipe) is not taken: the CPU caster is faster than it.
-    #[default]
-    Auto,
-}
-
-impl SensorChoice {
-    /// Lowercase name, as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            SensorChoice::Cpu => "cpu",
-            SensorChoice::Gpu => "gpu",
-            SensorChoice::Auto => "auto",
-        }
-    }
-}
-
-impl FromStr for SensorChoice {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.to_ascii_lowercase().as_str() {
-            "cpu" => Ok(SensorChoice::Cpu),
-            "gpu" => Ok(SensorChoice::Gpu),
-            "auto" => Ok(SensorChoice::Auto),
-            other => Err(format!("unknown sensor backend `{other}`: expected cpu, gpu or auto")),
-        }
-    }
-}
+pub use cavenav_core::SensorChoice;
 
 /// Opens the backend `choice` names and logs which one runs and why: `Ok(None)` is the CPU.
 ///
@@ -117,10 +80,17 @@ pub struct GpuSensorStatus {
 ///   senses on the CPU from then on, so a run never stops for it.
 ///
 /// Systems ordered after `cast_lidar_rays` / `render_cameras` stay after this one.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub struct GpuSensorsPlugin {
     /// What to open when no [`GpuSensors`] resource is present.
     pub choice: SensorChoice,
+}
+
+impl Default for GpuSensorsPlugin {
+    /// Tries the GPU, falling back to the CPU ([`SensorChoice::Auto`]).
+    fn default() -> Self {
+        Self { choice: SensorChoice::Auto }
+    }
 }
 
 impl Plugin for GpuSensorsPlugin {
