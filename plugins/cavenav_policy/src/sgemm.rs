@@ -20,20 +20,22 @@ pub(crate) struct MatRef<'a> {
     col_stride: usize,
 }
 
+/// Panics unless a `rows x cols` row-major view with rows `row_stride` apart fits in `len`
+/// elements (see [`MatRef::strided`]: a failure is a bug in this crate, not bad input).
+fn check_strided(len: usize, rows: usize, cols: usize, row_stride: usize) {
+    assert!(row_stride >= cols, "row stride {row_stride} < {cols} columns");
+    assert!(
+        extent(rows, cols, row_stride, 1) <= len,
+        "{rows}x{cols} matrix (row stride {row_stride}) does not fit in {len} elements"
+    );
+}
+
 impl<'a> MatRef<'a> {
     /// A `rows x cols` row-major matrix whose rows are `row_stride` elements apart
     /// (`row_stride >= cols`). Panics if the slice is too short: callers size their buffers
     /// from the same shapes, so a failure here is a bug in this crate, not bad input.
     pub(crate) fn strided(data: &'a [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
-        assert!(
-            row_stride >= cols,
-            "row stride {row_stride} < {cols} columns"
-        );
-        assert!(
-            extent(rows, cols, row_stride, 1) <= data.len(),
-            "{rows}x{cols} matrix (row stride {row_stride}) does not fit in {} elements",
-            data.len()
-        );
+        check_strided(data.len(), rows, cols, row_stride);
         Self {
             data,
             rows,
@@ -95,15 +97,7 @@ impl<'a> MatMut<'a> {
         cols: usize,
         row_stride: usize,
     ) -> Self {
-        assert!(
-            row_stride >= cols,
-            "row stride {row_stride} < {cols} columns"
-        );
-        assert!(
-            extent(rows, cols, row_stride, 1) <= data.len(),
-            "{rows}x{cols} matrix (row stride {row_stride}) does not fit in {} elements",
-            data.len()
-        );
+        check_strided(data.len(), rows, cols, row_stride);
         Self {
             data,
             rows,
