@@ -7,6 +7,7 @@ pub mod plot;
 pub mod report;
 pub mod sim;
 pub mod suites;
+pub mod window;
 
 use bevy_app::{PluginGroup, PluginGroupBuilder};
 

@@ -118,48 +118,46 @@ impl EvalRun {
     }
 }
 
+/// The phases measured by [`TickProfile`], in tick order, with their names.
+pub const PHASES: [(&str, TickSystems); 8] = [
+    ("sense", TickSystems::Sense),
+    ("label", TickSystems::Label),
+    ("decide", TickSystems::Decide),
+    ("perturb", TickSystems::Perturb),
+    ("record", TickSystems::Record),
+    ("physics", TickSystems::Physics),
+    ("judge", TickSystems::Judge),
+    ("reset", TickSystems::Reset),
+];
+
 /// Wall-clock time spent in each phase of the tick, summed over ticks (for `cavenav bench`).
 #[derive(Resource, Default, Debug, Clone)]
 pub struct TickProfile {
     last: Option<Instant>,
     /// Time per phase, in [`PHASES`] order.
-    pub spent: [Duration; 6],
+    pub spent: [Duration; PHASES.len()],
 }
 
-/// The phases measured by [`TickProfile`], in tick order.
-pub const PHASES: [&str; 6] = ["sense", "decide", "record", "physics", "judge", "reset"];
-
-fn phase_set(i: usize) -> TickSystems {
-    [
-        TickSystems::Sense,
-        TickSystems::Decide,
-        TickSystems::Record,
-        TickSystems::Physics,
-        TickSystems::Judge,
-        TickSystems::Reset,
-    ][i]
-}
-
-fn start_clock(mut profile: ResMut<TickProfile>) {
-    profile.last = Some(Instant::now());
-}
-
-fn lap<const I: usize>(mut profile: ResMut<TickProfile>) {
-    let now = Instant::now();
-    if let Some(last) = profile.last {
-        profile.spent[I] += now - last;
+impl TickProfile {
+    /// Adds the time since the last lap to phase `phase` (none before the first lap).
+    fn lap(&mut self, phase: Option<usize>) {
+        let now = Instant::now();
+        if let (Some(i), Some(last)) = (phase, self.last) {
+            self.spent[i] += now - last;
+        }
+        self.last = Some(now);
     }
-    profile.last = Some(now);
 }
 
 /// Adds clock systems between the phases of the tick, filling [`TickProfile`].
 pub fn add_tick_profiler(app: &mut App) {
     app.init_resource::<TickProfile>();
-    app.add_systems(SimTick, start_clock.before(phase_set(0)));
-    app.add_systems(SimTick, lap::<0>.after(phase_set(0)).before(phase_set(1)));
-    app.add_systems(SimTick, lap::<1>.after(phase_set(1)).before(phase_set(2)));
-    app.add_systems(SimTick, lap::<2>.after(phase_set(2)).before(phase_set(3)));
-    app.add_systems(SimTick, lap::<3>.after(phase_set(3)).before(phase_set(4)));
-    app.add_systems(SimTick, lap::<4>.after(phase_set(4)).before(phase_set(5)));
-    app.add_systems(SimTick, lap::<5>.after(phase_set(5)));
+    app.add_systems(SimTick, (|mut p: ResMut<TickProfile>| p.lap(None)).before(PHASES[0].1));
+    for (i, (_, set)) in PHASES.iter().enumerate() {
+        let lap = move |mut p: ResMut<TickProfile>| p.lap(Some(i));
+        match PHASES.get(i + 1) {
+            Some((_, next)) => app.add_systems(SimTick, lap.after(*set).before(*next)),
+            None => app.add_systems(SimTick, lap.after(*set)),
+        };
+    }
 }

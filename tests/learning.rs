@@ -297,7 +297,9 @@ fn collect_refuses_bad_counts_and_suites() {
     let err = fails(&["collect", "--suite", "moon", "--episodes", "1", "--out", s(&out)]);
     assert!(err.contains("moon"), "{err}");
     let err = fails(&["collect", "--driver", "policy", "--suite", "test1", "--out", s(&out)]);
-    assert!(err.contains("policy"), "{err}");
+    assert!(err.contains("--model"), "a policy needs its network: {err}");
+    let err = fails(&["collect", "--noise", "1.5", "--suite", "test1", "--out", s(&out)]);
+    assert!(err.contains("--noise"), "{err}");
 }
 
 #[test]
@@ -398,4 +400,55 @@ fn a_non_finite_loss_stops_training_and_leaves_the_previous_checkpoint() {
         good,
         "the previous checkpoint is untouched"
     );
+}
+
+#[test]
+fn dagger_data_carry_expert_labels_and_training_continues_from_a_checkpoint() {
+    let fx = Fixture::new(1);
+    let config = fx.path("tiny-prev.toml");
+    std::fs::write(&config, format!("{TINY_MODEL}previous_action = true\n")).unwrap();
+    let bc = fx.path("bc.safetensors");
+    succeeds(&fx.train_args(s(&fx.data()), s(&config), s(&bc), &["--epochs", "1", "--batch", "8", "--val", "0"]));
+
+    // The policy drives, the expert labels: the dataset gets an `expert_action` column.
+    let dagger = fx.path("dagger");
+    let collect = |out: &Path| {
+        succeeds(&[
+            "collect", "--driver", "policy", "--model", s(&bc), "--suite", "test1", "--episodes", "2",
+            "--envs", "2", "--seed", "1001", "--out", s(out),
+        ])
+    };
+    collect(&dagger);
+    let info = std::fs::read_to_string(dagger.join("meta/info.json")).unwrap();
+    assert!(info.contains("expert_action"), "{info}");
+    // Deterministic: the same rollouts give the same bytes.
+    let again = fx.path("dagger-again");
+    collect(&again);
+    assert_eq!(
+        std::fs::read(dagger.join("meta/episodes.jsonl")).unwrap(),
+        std::fs::read(again.join("meta/episodes.jsonl")).unwrap()
+    );
+
+    // Fine-tuning on both datasets from the BC checkpoint.
+    let next = fx.path("round1.safetensors");
+    let demos = fx.data();
+    let args = ["train", "--data", s(&demos), "--data", s(&dagger), "--init", s(&bc), "--epochs", "1"];
+    let (_, err) = succeeds(&[&args[..], &["--batch", "8", "--out", s(&next)]].concat());
+    assert!(err.contains("4 episodes"), "both datasets are read: {err}");
+    let metrics = std::fs::read_to_string(next.with_extension("metrics.json")).unwrap();
+    assert!(metrics.contains("\"init\""), "{metrics}");
+    // --init fixes the network: another config is refused.
+    let err = fails(&[&args[..], &["--model-config", s(&fx.model()), "--out", s(&next)]].concat());
+    assert!(err.contains("--init"), "{err}");
+}
+
+#[test]
+fn noisy_demonstrations_learn_the_experts_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("noisy");
+    succeeds(&[
+        "collect", "--suite", "test1", "--episodes", "2", "--envs", "2", "--noise", "0.5", "--out", s(&data),
+    ]);
+    let info = std::fs::read_to_string(data.join("meta/info.json")).unwrap();
+    assert!(info.contains("expert_action"), "{info}");
 }

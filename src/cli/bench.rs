@@ -122,6 +122,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let total: f64 = profile.spent.iter().map(|d| d.as_secs_f64()).sum::<f64>().max(1e-12);
         let phases = PHASES
             .iter()
+            .map(|(name, _)| name)
             .zip(profile.spent)
             .map(|(name, d)| (*name, d.as_secs_f64() / total))
             .collect::<std::collections::BTreeMap<_, _>>();

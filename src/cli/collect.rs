@@ -16,6 +16,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use cavenav_core::{Driver, EpisodeEnded, ObservationFeatures, Outcome};
+use cavenav_drivers::{DemoNoise, DemoNoisePlugin, ExpertLabelsPlugin};
+use cavenav_policy::{PolicyDriverPlugin, PolicyModel};
 use cavenav_recorder::{DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, RecorderSummary};
 
 use super::progress;
@@ -25,16 +27,22 @@ use crate::{assets, suites};
 /// The master seed `cavenav collect` uses unless told otherwise; `cavenav eval` uses 0.
 pub const DEFAULT_COLLECT_SEED: u64 = 1000;
 
+/// Ticks per window of `--noise`.
+const NOISE_WINDOW: u32 = 10;
+
 /// Ticks between two checks of the recorder for a write error.
 const ERROR_POLL_TICKS: u64 = 64;
 
-/// Drivers that can demonstrate (a policy is not a teacher).
+/// Who drives while recording.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DemoDriver {
     /// The scripted expert (sees only its own sensors): the paper's teacher.
     Expert,
     /// The planner that knows the map and the goal.
     Oracle,
+    /// The network of `--model` drives and the expert labels every frame (DAgger data: the
+    /// dataset gets an `expert_action` column, which training learns instead of the action).
+    Policy,
 }
 
 impl From<DemoDriver> for Driver {
@@ -42,6 +50,7 @@ impl From<DemoDriver> for Driver {
         match d {
             DemoDriver::Expert => Driver::Expert,
             DemoDriver::Oracle => Driver::Oracle,
+            DemoDriver::Policy => Driver::Policy,
         }
     }
 }
@@ -52,6 +61,9 @@ pub struct CollectArgs {
     /// Who demonstrates.
     #[arg(long, value_enum, default_value = "expert")]
     pub driver: DemoDriver,
+    /// With `--driver policy`: the checkpoint that drives.
+    #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
+    pub model: Option<PathBuf>,
     /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
     #[arg(long, default_value = "random")]
     pub suite: String,
@@ -72,6 +84,12 @@ pub struct CollectArgs {
     /// the same. Default: the preset's `sensors.backend` (cpu in `paper`).
     #[arg(long, value_name = "BACKEND")]
     pub sensors: Option<cavenav_gpu::SensorChoice>,
+    /// Exploration noise: the share of 10-tick windows that start with a burst of random
+    /// actions (about half of it is the share of random ticks). With noise, the dataset gets
+    /// the expert's label of every frame, which training learns (recovery from the states the
+    /// noise leads to). 0: none.
+    #[arg(long, default_value_t = 0.0, value_name = "RATE")]
+    pub noise: f32,
     /// Dataset directory: created, or continued when it holds a dataset.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -118,10 +136,21 @@ pub fn run(args: CollectArgs) -> Result<()> {
     let preset = assets::load_preset(&args.preset)?;
     super::check_sensors(super::resolve_sensors(args.sensors, &preset))?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.noise),
+        "--noise must be in [0, 1] (a share of windows), not {}",
+        args.noise
+    );
+    let policy = match (&args.model, args.driver) {
+        (Some(path), DemoDriver::Policy) => Some(super::eval::load_model(path, &preset)?),
+        (None, DemoDriver::Policy) => bail!("--driver policy needs --model FILE"),
+        (Some(_), _) => bail!("--model is only used with --driver policy"),
+        (None, _) => None,
+    };
     let started = Instant::now();
     let mut collected = Vec::new();
     for suite in suites {
-        collected.push(collect_suite(&args, &preset, suite)?);
+        collected.push(collect_suite(&args, &preset, policy.as_ref(), suite)?);
     }
     let seconds = started.elapsed().as_secs_f64();
     print_summary(&args, &collected, seconds)
@@ -131,10 +160,16 @@ pub fn run(args: CollectArgs) -> Result<()> {
 fn collect_suite(
     args: &CollectArgs,
     preset: &cavenav_core::Preset,
+    policy: Option<&PolicyModel>,
     suite: cavenav_world::Suite,
 ) -> Result<SuiteCollected> {
     let run_preset = suite_preset(&suite, preset);
-    let info = DatasetInfo::from_features(&run_preset, &ObservationFeatures::builtin(&run_preset));
+    let mut info = DatasetInfo::from_features(&run_preset, &ObservationFeatures::builtin(&run_preset));
+    let noise = (args.noise > 0.0).then_some(DemoNoise { rate: args.noise, window: NOISE_WINDOW });
+    let labelled = policy.is_some() || noise.is_some();
+    if labelled {
+        info = info.with_expert_labels();
+    }
     let writer = DatasetWriter::create_or_append(&args.out, &info)
         .with_context(|| format!("opening dataset {}", args.out.display()))?;
     warn_about_repeats(args, &suite);
@@ -153,6 +188,16 @@ fn collect_suite(
     let sensors = super::resolve_sensors(args.sensors, preset);
     let mut run = EvalRun::with_plugins(spec, |app| {
         super::add_sensors(app, sensors);
+        if let Some(model) = policy {
+            app.insert_resource(model.clone());
+            app.add_plugins(PolicyDriverPlugin::default());
+        }
+        if let Some(noise) = noise {
+            app.add_plugins(DemoNoisePlugin(noise));
+        }
+        if labelled {
+            app.add_plugins(ExpertLabelsPlugin);
+        }
         app.add_plugins(plugin);
     });
     if let Some(problem) = recorder(&mut run).error() {

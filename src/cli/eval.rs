@@ -58,8 +58,26 @@ pub struct EvalArgs {
     pub shard: Option<Shard>,
 }
 
-/// Runs `cavenav eval`.
+/// Runs `cavenav eval`: evaluates, prints the table, writes the files asked for.
 pub fn run(args: EvalArgs) -> Result<()> {
+    let started = std::time::Instant::now();
+    let report = evaluate(&args)?;
+    print!("{}", report.table());
+    eprintln!("took {:.1} s", started.elapsed().as_secs_f64());
+    if let Some(path) = &args.json {
+        report.write_json(path)?;
+        eprintln!("wrote {}", path.display());
+    }
+    if let Some(dir) = &args.report {
+        report.write_dir(dir)?;
+        eprintln!("wrote {}/report.md, report.json, success.svg, steps.svg", dir.display());
+    }
+    Ok(())
+}
+
+/// Runs the evaluation `args` describe (with a progress bar per suite) and returns its report;
+/// `--json` and `--report` are left to the caller.
+pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
     ensure!(args.envs >= 1, "--envs must be at least 1");
     let preset = assets::load_preset(&args.preset)?;
@@ -67,13 +85,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
     super::check_sensors(sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
-    let policy = policy_plugin(&args, &preset)?;
+    let policy = policy_plugin(args, &preset)?;
     let policy_info = args.model.as_deref().map(|path| policy_info(path, args.nudge_oscillation)).transpose()?;
     let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
     if let Some(shard) = args.shard {
         eprintln!("shard {shard}: {} of {} episodes per suite", episodes.len(), args.episodes);
     }
-    let started = std::time::Instant::now();
     let mut reports = Vec::new();
     for suite in suites {
         let (name, max_steps) = (suite.name.clone(), suite.max_steps);
@@ -81,7 +98,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             reports.push(SuiteReport::new(&name, max_steps, Vec::new()));
             continue;
         }
-        let bar = progress(episodes.len() as u64, &suite.name);
+        let bar = progress(episodes.len() as u64, &format!("{} {}", driver.name(), suite.name));
         let spec = RunSpec {
             preset: preset.clone(),
             suite,
@@ -101,7 +118,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         bar.finish_and_clear();
         reports.push(SuiteReport::new(&name, max_steps, results));
     }
-    let report = EvalReport {
+    Ok(EvalReport {
         schema: REPORT_SCHEMA,
         driver: driver.name().into(),
         policy: policy_info,
@@ -110,18 +127,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         episodes: args.episodes,
         shard: args.shard,
         suites: reports,
-    };
-    print!("{}", report.table());
-    eprintln!("took {:.1} s", started.elapsed().as_secs_f64());
-    if let Some(path) = &args.json {
-        report.write_json(path)?;
-        eprintln!("wrote {}", path.display());
-    }
-    if let Some(dir) = &args.report {
-        report.write_dir(dir)?;
-        eprintln!("wrote {}/report.md, report.json, success.svg, steps.svg", dir.display());
-    }
-    Ok(())
+    })
 }
 
 /// What the report records of the network: file name, content hash, nudge.
@@ -159,7 +165,7 @@ fn policy_plugin(args: &EvalArgs, preset: &Preset) -> Result<Option<(PolicyModel
 }
 
 /// Loads a checkpoint once (the Apps of all suites share it) and checks it against the preset.
-fn load_model(path: &Path, preset: &Preset) -> Result<PolicyModel> {
+pub(crate) fn load_model(path: &Path, preset: &Preset) -> Result<PolicyModel> {
     let checkpoint = Checkpoint::load(path).context("cannot load the --model checkpoint")?;
     let net = checkpoint.net;
     let summary = format!("`{}`, {} parameters", net.config().name, net.num_params());

@@ -4,8 +4,10 @@ mod bench;
 mod collect;
 mod eval;
 mod map;
+mod pipeline;
 mod render;
 mod report;
+mod teleop;
 mod train;
 
 use anyhow::{Context, Result};
@@ -45,6 +47,11 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Work with evaluation reports: merge the shards of a run, compare drivers.
     Report(report::ReportArgs),
+    /// The whole method: expert demonstrations, behaviour cloning, DAgger, and the evaluation
+    /// of the expert, the oracle and both policies (the paper's Table 2) into one report.
+    Pipeline(pipeline::PipelineArgs),
+    /// Teach by driving: a live window (keyboard, gamepad) with the paper's five controls, or headless.
+    Teleop(teleop::TeleopArgs),
 }
 
 /// Drivers selectable on the command line.
@@ -110,6 +117,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Collect(args) => collect::run(args),
         Command::Train(args) => train::run(args),
         Command::Report(args) => report::run(args),
+        Command::Teleop(args) => teleop::run(args),
+        Command::Pipeline(args) => pipeline::run(args),
     }
 }
 

@@ -82,7 +82,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
         envs: 1,
         driver: args.driver.into(),
     };
-    let mut run = EvalRun::with_plugins(spec, |app| super::add_sensors(app, sensors));
+    let mut run = EvalRun::with_plugins(spec, |app| {
+        super::add_sensors(app, sensors);
+        // The dump reads every sensor of every agent, whoever drives it.
+        app.world_mut().resource_mut::<cavenav_sensors::SensorConsumers>().every_agent =
+            cavenav_sensors::SensorReadback::BOTH;
+    });
     let mut path = Vec::new();
     let mut frames = 0;
     for step in 0..args.steps {

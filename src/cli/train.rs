@@ -20,12 +20,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cavenav_core::{SeedStream, derive_seed};
-use cavenav_policy::{ImageData, InputBatch, InputNormalization, ModelConfig, PolicyError, PolicyNet, TrainConfig};
+use cavenav_policy::{
+    ImageData, InputBatch, InputNormalization, ModelConfig, PolicyError, PolicyNet, TrainConfig, push_previous_action,
+};
 use cavenav_recorder::Dataset;
 
 use super::progress;
 use crate::report::write_atomic;
 
+/// Bits of a frame's episode key that hold the episode's index in its dataset (the dataset's
+/// position among `--data` takes the bits above).
+const EPISODE_KEY_BITS: u32 = 40;
 /// Samples per forward pass when measuring the validation set.
 const EVAL_BATCH: usize = 256;
 /// Points per epoch of the per-step curve in the plot (steps are averaged in windows).
@@ -34,13 +39,19 @@ const CURVE_POINTS_PER_EPOCH: usize = 200;
 /// Arguments of `cavenav train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Dataset directory (written by `cavenav collect`).
-    #[arg(long, value_name = "DIR")]
-    pub data: PathBuf,
-    /// Network: `paper`, or the path of a TOML or JSON ModelConfig (missing fields take the
-    /// paper's values).
-    #[arg(long, default_value = "paper", value_name = "NAME|FILE")]
-    pub model_config: String,
+    /// Dataset directory (written by `cavenav collect`). Repeat it to train on several at once
+    /// (e.g. the expert's demonstrations and DAgger data); their sensors must agree.
+    #[arg(long, value_name = "DIR", required = true)]
+    pub data: Vec<PathBuf>,
+    /// Network: `paper` (the authors'), `fast` (stride-2 convolutions and the previous action as
+    /// an input, 13x fewer FLOPs), or the path of a TOML or JSON ModelConfig (missing fields take
+    /// the paper's values). Default: `paper`, or the config of `--init`.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub model_config: Option<String>,
+    /// Start from this checkpoint's weights instead of a fresh initialisation (fine-tuning, as
+    /// in DAgger's later rounds).
+    #[arg(long, value_name = "FILE")]
+    pub init: Option<PathBuf>,
     /// Passes over the training set.
     #[arg(long, default_value_t = 10)]
     pub epochs: usize,
@@ -77,20 +88,50 @@ pub fn run(args: TrainArgs) -> Result<()> {
         args.val
     );
     let outputs = Outputs::new(&args.out)?;
-    let config = load_model_config(&args.model_config)?;
-    let dataset = open_dataset(&args.data)?;
-    ensure!(
-        !dataset.is_empty(),
-        "dataset {} has no episodes: record some with `cavenav collect`",
-        args.data.display()
-    );
-    let normalization = check_dataset_fits(&dataset, &config)?;
-    let frames = Frames::load(&dataset, &config, normalization.lidar_divisor)?;
+    let init = args
+        .init
+        .as_deref()
+        .map(|path| cavenav_policy::Checkpoint::load(path).with_context(|| format!("--init {}", path.display())))
+        .transpose()?
+        .map(|c| c.net);
+    let config = match (&args.model_config, &init) {
+        (Some(arg), Some(net)) => {
+            let config = load_model_config(arg)?;
+            ensure!(
+                &config == net.config(),
+                "--model-config `{arg}` is not the config of --init (`{}`); leave --model-config out to keep it",
+                net.config().name
+            );
+            config
+        }
+        (Some(arg), None) => load_model_config(arg)?,
+        (None, Some(net)) => net.config().clone(),
+        (None, None) => ModelConfig::paper(),
+    };
+    let datasets = args.data.iter().map(|dir| open_dataset(dir)).collect::<Result<Vec<_>>>()?;
+    let mut normalization = None;
+    for dataset in &datasets {
+        ensure!(
+            !dataset.is_empty(),
+            "dataset {} has no episodes: record some with `cavenav collect`",
+            dataset.dir().display()
+        );
+        let n = check_dataset_fits(dataset, &config)?;
+        match normalization {
+            Some(first) if first != n => bail!(
+                "dataset {} scales its inputs as {n:?}, the first dataset as {first:?}: they cannot be mixed",
+                dataset.dir().display()
+            ),
+            _ => normalization = Some(n),
+        }
+    }
+    let normalization = normalization.context("no --data given")?;
+    let frames = Frames::load(&datasets, &config, normalization.lidar_divisor)?;
     let split = Split::by_episode(&frames, args.val, args.seed);
-    ensure!(!split.train.is_empty(), "no training frames in {}", args.data.display());
+    ensure!(!split.train.is_empty(), "no training frames in {}", data_list(&args.data));
     eprintln!(
         "{}: {} episodes, {} frames ({} training frames, {} validation frames in {} episodes); model `{}`, {} parameters",
-        args.data.display(),
+        data_list(&args.data),
         frames.episodes().len(),
         frames.len(),
         split.train.len(),
@@ -100,7 +141,17 @@ pub fn run(args: TrainArgs) -> Result<()> {
         config.num_params()?,
     );
 
-    let mut net = PolicyNet::init(&config, args.seed)?;
+    let mut net = match init {
+        Some(net) => {
+            ensure!(
+                *net.normalization() == normalization,
+                "--init scales its inputs as {:?} but the data as {normalization:?}",
+                net.normalization()
+            );
+            net
+        }
+        None => PolicyNet::init(&config, args.seed)?,
+    };
     net.set_normalization(normalization)?;
     let mut trainer = Trainer {
         args: &args,
@@ -120,6 +171,11 @@ pub fn run(args: TrainArgs) -> Result<()> {
         outputs.metrics.display()
     );
     Ok(())
+}
+
+/// The dataset directories, comma-separated.
+fn data_list(dirs: &[PathBuf]) -> String {
+    dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(",")
 }
 
 /// Where a run writes: the checkpoint and, beside it, the plot and the metrics.
@@ -160,14 +216,15 @@ impl Outputs {
     }
 }
 
-/// `paper`, or a ModelConfig read from a TOML or JSON file (by extension; TOML otherwise).
-fn load_model_config(arg: &str) -> Result<ModelConfig> {
-    if arg == "paper" {
-        return Ok(ModelConfig::paper());
+/// A built-in config (`paper`, `fast`), or a ModelConfig read from a TOML or JSON file (by
+/// extension; TOML otherwise).
+pub fn load_model_config(arg: &str) -> Result<ModelConfig> {
+    if let Some(config) = ModelConfig::builtin(arg) {
+        return Ok(config);
     }
     let path = Path::new(arg);
     let text = std::fs::read_to_string(path)
-        .with_context(|| format!("no model config `{arg}`: give `paper` or the path of a TOML or JSON file"))?;
+        .with_context(|| format!("no model config `{arg}`: give `paper`, `fast` or the path of a TOML or JSON file"))?;
     let mut config: ModelConfig = if path.extension().is_some_and(|e| e == "json") {
         serde_json::from_str(&text).with_context(|| format!("reading model config {}", path.display()))?
     } else {
@@ -230,8 +287,9 @@ fn check_dataset_fits(dataset: &Dataset, config: &ModelConfig) -> Result<InputNo
     })
 }
 
-/// Every readable frame of a dataset, in dataset order: images as recorded (u8), LiDAR already
-/// divided by the normaliser, labels, and the episode of each frame.
+/// Every readable frame of a dataset, in dataset order: images as recorded (u8), the vector
+/// input (LiDAR divided by the normaliser, then the previous applied action one-hot when the
+/// network reads it), labels, and the episode of each frame.
 struct Frames {
     image_len: usize,
     rays: usize,
@@ -247,9 +305,9 @@ impl Frames {
     /// Reads every episode. An episode whose chunk cannot be read (missing, truncated,
     /// inconsistent) or holds a non-finite LiDAR range is skipped with a warning naming the
     /// file; no usable frame at all is an error.
-    fn load(dataset: &Dataset, config: &ModelConfig, lidar_divisor: f32) -> Result<Self> {
+    fn load(datasets: &[Dataset], config: &ModelConfig, lidar_divisor: f32) -> Result<Self> {
         let image_len = config.image_height * config.image_width * config.image_channels;
-        let rays = config.lidar_rays;
+        let rays = config.vector_inputs();
         let mut frames = Self {
             image_len,
             rays,
@@ -259,11 +317,42 @@ impl Frames {
             episode_of: Vec::new(),
             skipped: 0,
         };
-        frames.reserve(dataset)?;
-        let bar = progress(dataset.total_frames(), "loading");
+        frames.reserve(datasets)?;
+        let total: u64 = datasets.iter().map(Dataset::total_frames).sum();
+        let bar = progress(total, "loading");
+        for (d, dataset) in datasets.iter().enumerate() {
+            // Episode keys are unique across datasets: the dataset's position in the high bits.
+            frames.load_one(dataset, (d as u64) << EPISODE_KEY_BITS, config, lidar_divisor, &bar)?;
+        }
+        bar.finish_and_clear();
+        let episodes: usize = datasets.iter().map(Dataset::len).sum();
+        ensure!(
+            !frames.labels.is_empty(),
+            "{} has no readable frame ({} episodes skipped)",
+            datasets.iter().map(|d| d.dir().display().to_string()).collect::<Vec<_>>().join(", "),
+            frames.skipped
+        );
+        if frames.skipped > 0 {
+            eprintln!("warning: {} of {episodes} episodes skipped (unreadable chunks)", frames.skipped);
+        }
+        Ok(frames)
+    }
+
+    /// Appends the frames of one dataset, whose episodes get the keys `key_base + index`.
+    fn load_one(
+        &mut self,
+        dataset: &Dataset,
+        key_base: u64,
+        config: &ModelConfig,
+        lidar_divisor: f32,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<()> {
+        let frames = self;
         // The episode being read and its first frame; an episode found bad is dropped whole.
         let mut current = (u64::MAX, 0usize);
         let mut bad_episode = None;
+        // The action applied at the previous frame: the reset value at an episode's start.
+        let mut previous = (u64::MAX, 0i64, cavenav_core::Action::default());
         for sample in dataset.samples()? {
             bar.inc(1);
             let s = match sample {
@@ -299,29 +388,22 @@ impl Frames {
             // Shapes were checked against the dataset's spec, and chunks against it on read.
             frames.images.extend_from_slice(&s.camera);
             frames.lidar.extend(s.lidar.iter().map(|r| r / lidar_divisor));
+            if config.previous_action {
+                let follows = previous.0 == s.episode_index && previous.1 + 1 == s.frame_index;
+                let before = if follows { previous.2 } else { cavenav_core::Action::default() };
+                push_previous_action(&mut frames.lidar, usize::from(before.label()), config.actions);
+            }
+            previous = (s.episode_index, s.frame_index, s.action);
             frames.labels.push(s.target().label());
-            frames.episode_of.push(s.episode_index);
+            frames.episode_of.push(key_base + s.episode_index);
         }
-        bar.finish_and_clear();
-        ensure!(
-            !frames.labels.is_empty(),
-            "dataset {} has no readable frame ({} episodes skipped)",
-            dataset.dir().display(),
-            frames.skipped
-        );
-        if frames.skipped > 0 {
-            eprintln!(
-                "warning: {} of {} episodes skipped (unreadable chunks)",
-                frames.skipped,
-                dataset.len()
-            );
-        }
-        Ok(frames)
+        Ok(())
     }
 
     /// Reserves room for every frame the index counts, or says how much memory that takes.
-    fn reserve(&mut self, dataset: &Dataset) -> Result<()> {
-        let total = usize::try_from(dataset.total_frames()).unwrap_or(usize::MAX);
+    fn reserve(&mut self, datasets: &[Dataset]) -> Result<()> {
+        let total = datasets.iter().map(Dataset::total_frames).sum::<u64>();
+        let total = usize::try_from(total).unwrap_or(usize::MAX);
         let bytes = total.saturating_mul(self.image_len + 4 * self.rays + 9);
         let reserved = self
             .images
@@ -332,8 +414,7 @@ impl Frames {
             && self.episode_of.try_reserve_exact(total).is_ok();
         ensure!(
             reserved,
-            "dataset {} has {total} frames: holding them takes {:.1} GB of memory, which is not available",
-            dataset.dir().display(),
+            "the data have {total} frames: holding them takes {:.1} GB of memory, which is not available",
             bytes as f64 / 1e9
         );
         Ok(())
@@ -535,7 +616,10 @@ impl Trainer<'_> {
         let mut put = |k: &str, v: String| {
             p.insert(k.to_string(), v);
         };
-        put("dataset", args.data.display().to_string());
+        put("dataset", data_list(&args.data));
+        if let Some(init) = &args.init {
+            put("init", init.display().to_string());
+        }
         put("dataset_episodes", frames.episodes().len().to_string());
         put("dataset_frames", frames.len().to_string());
         put("dataset_episodes_skipped", frames.skipped.to_string());

@@ -16,8 +16,13 @@ pub struct SimTick;
 pub enum TickSystems {
     /// Every sensor writes its reading into its component.
     Sense,
+    /// Teachers label the sensed state before any driver acts (DAgger: the expert's action on
+    /// the states a policy visits, in `ExpertLabel`).
+    Label,
     /// Exactly one driver per agent writes the agent's `Action`.
     Decide,
+    /// Optional exploration noise replaces some decided actions (noisy demonstrations).
+    Perturb,
     /// Recorders copy (observation, action) of the agents being recorded.
     Record,
     /// Apply actions, step the physics, write poses and contacts back.
@@ -49,7 +54,9 @@ impl Plugin for CorePlugin {
             SimTick,
             (
                 TickSystems::Sense,
+                TickSystems::Label,
                 TickSystems::Decide,
+                TickSystems::Perturb,
                 TickSystems::Record,
                 TickSystems::Physics,
                 TickSystems::Judge,

@@ -4,6 +4,8 @@ mod geometry;
 mod oracle;
 mod plan;
 mod expert;
+mod label;
+mod noise;
 
 #[cfg(test)]
 mod test_maps;
@@ -13,6 +15,8 @@ use bevy_ecs::prelude::*;
 use cavenav_core::{SimTick, TickSystems};
 
 pub use expert::{decide_expert, expert_action, free_length, perceive, GoalSighting, Perception};
+pub use label::{label_expert, ExpertLabelsPlugin};
+pub use noise::{perturb_actions, DemoNoise, DemoNoisePlugin};
 pub use geometry::{disk_is_clear, swept_disk_is_clear, wall_distance};
 pub use oracle::{decide_oracle, oracle_action, OracleConfig, OraclePlan};
 pub use plan::{path_length, plan_path, PlanError, PlanSettings, MAX_LATTICE_NODES};
@@ -44,7 +48,7 @@ impl Plugin for DriversPlugin {
 
 /// The usual imports for using the drivers.
 pub mod prelude {
-    pub use crate::{oracle_action, plan_path, DriversPlugin, OracleConfig, OraclePlan, PlanError};
+    pub use crate::{oracle_action, plan_path, DriversPlugin, ExpertLabelsPlugin, OracleConfig, OraclePlan, PlanError};
 }
 
 #[cfg(test)]

@@ -5,15 +5,16 @@
 //!
 //! Agents stand at random free positions of 64 winding maps of the paper preset (one map per
 //! environment, as in an evaluation), turning 5 degrees each tick. Each batch size is warmed up
-//! for one tick, then timed for about `--seconds` (at least 3 ticks). The first tick's readings
-//! of both backends are compared, so the figures are of identical work. The GPU path is
-//! `GpuSensors::cast_par`, which copies the results into the components on rayon's threads, as
-//! the ECS system does.
+//! for one tick, then timed for about `--seconds` (at least 5 ticks); every figure is the median
+//! over those ticks. The first tick's readings of both backends are compared, so the figures are
+//! of identical work. The GPU path is `GpuSensors::cast_par`, which copies the results into the
+//! components on rayon's threads, as the ECS system does; "no readback" is the same batch with
+//! nothing consumed (`Readback::none`): the dispatch and the wait alone.
 
 use std::time::{Duration, Instant};
 
 use cavenav_core::{Camera, CaveMap, Lidar, Pose, Preset};
-use cavenav_gpu::{AgentPose, CastTimings, GpuOptions, GpuSensors, Want};
+use cavenav_gpu::{AgentPose, CastTimings, GpuOptions, GpuSensors, Readback, Want};
 use cavenav_sensors::{CameraRenderer, LidarScanner};
 use cavenav_world::{generate_winding, place_goal};
 use glam::Vec2;
@@ -77,15 +78,26 @@ fn turn(agents: &mut [AgentPose]) {
     }
 }
 
-/// Ticks until `seconds` have passed (at least 3), returning the mean time per tick.
+/// Ticks until `seconds` have passed (at least 5), returning the median time per tick.
 fn timed(seconds: f64, mut tick: impl FnMut()) -> Duration {
     let start = Instant::now();
-    let mut ticks = 0u32;
-    while ticks < 3 || start.elapsed().as_secs_f64() < seconds {
+    let mut times = Vec::new();
+    while times.len() < 5 || start.elapsed().as_secs_f64() < seconds {
+        let t = Instant::now();
         tick();
-        ticks += 1;
+        times.push(t.elapsed());
     }
-    start.elapsed() / ticks
+    median(times)
+}
+
+/// The median of `values` (the mean of the middle two for an even count).
+fn median(mut values: Vec<Duration>) -> Duration {
+    values.sort();
+    match values.len() {
+        0 => Duration::ZERO,
+        n if n % 2 == 1 => values[n / 2],
+        n => (values[n / 2 - 1] + values[n / 2]) / 2,
+    }
 }
 
 fn main() {
@@ -118,8 +130,14 @@ fn main() {
         println!("map upload ({MAPS} maps of 80x60, once per episode): {:.2} ms", start.elapsed().as_secs_f64() * 1e3);
     }
     println!();
-    println!("| agents | CPU frames/s | GPU frames/s | GPU/CPU | GPU ms/tick: upload | submit→mapped | dispatch (GPU clock) | readback |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("Medians per tick. GPU ms/tick: upload = agent records queued; submit→mapped = transfer, dispatch and");
+    println!("copy into the readback buffers; dispatch = the compute pass on the GPU clock; readback = mapped memory");
+    println!("into the components.");
+    println!();
+    println!(
+        "| agents | CPU frames/s | GPU frames/s | GPU/CPU | GPU frames/s, no readback | upload | submit→mapped | dispatch (GPU clock) | readback |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &args.agents {
         let mut batch = agents(&maps, n);
         let mut lidars = vec![Lidar::default(); n];
@@ -138,7 +156,7 @@ fn main() {
         });
         let cpu_fps = n as f64 / cpu.as_secs_f64();
         let Some(g) = gpu.as_mut() else {
-            println!("| {n} | {cpu_fps:.0} | - | - | - | - | - | - |");
+            println!("| {n} | {cpu_fps:.0} | - | - | - | - | - | - | - |");
             continue;
         };
         // Parity on the first tick, then warm-up done.
@@ -148,31 +166,32 @@ fn main() {
         let same = gl == lidars && gc == cameras;
         assert!(same, "the GPU and CPU readings differ for {n} agents");
         let mut outputs: Vec<(Lidar, Camera)> = gl.into_iter().zip(gc).collect();
-        let mut sum = CastTimings::default();
-        let mut ticks = 0u32;
-        let gpu_tick = timed(args.seconds, || {
-            turn(&mut batch);
-            let t = g
-                .cast_par(&batch, Want::BOTH, &mut outputs, |(l, c), r| {
-                    r.lidar_into(l);
-                    r.camera_into(c);
-                })
-                .expect("GPU cast");
-            sum.upload += t.upload;
-            sum.gpu += t.gpu;
-            sum.readback += t.readback;
-            sum.dispatch = Some(sum.dispatch.unwrap_or_default() + t.dispatch.unwrap_or_default());
-            ticks += 1;
+        let mut split: Vec<CastTimings> = Vec::new();
+        let mut cast = |g: &mut GpuSensors, batch: &mut [AgentPose], readback: &Readback| {
+            turn(batch);
+            g.cast_par_readback(batch, Want::BOTH, readback, &mut outputs, |(l, c), r| {
+                r.lidar_into(l);
+                r.camera_into(c);
+            })
+            .expect("GPU cast")
+        };
+        let gpu_tick = timed(args.seconds, || split.push(cast(g, &mut batch, &Readback::all(n))));
+        let unread_tick = timed(args.seconds, || {
+            cast(g, &mut batch, &Readback::none());
         });
         let gpu_fps = n as f64 / gpu_tick.as_secs_f64();
-        let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(ticks);
-        let dispatch = sum.dispatch.filter(|d| !d.is_zero()).map_or("-".to_string(), |d| format!("{:.2}", ms(d)));
+        let unread_fps = n as f64 / unread_tick.as_secs_f64();
+        let ms = |pick: fn(&CastTimings) -> Duration| median(split.iter().map(pick).collect()).as_secs_f64() * 1e3;
+        let dispatch = match split.iter().all(|t| t.dispatch.is_some_and(|d| !d.is_zero())) {
+            true => format!("{:.2}", ms(|t| t.dispatch.unwrap_or_default())),
+            false => "-".to_string(),
+        };
         println!(
-            "| {n} | {cpu_fps:.0} | {gpu_fps:.0} | {:.2} | {:.2} | {:.2} | {dispatch} | {:.2} |",
+            "| {n} | {cpu_fps:.0} | {gpu_fps:.0} | {:.2} | {unread_fps:.0} | {:.2} | {:.2} | {dispatch} | {:.2} |",
             gpu_fps / cpu_fps,
-            ms(sum.upload),
-            ms(sum.gpu),
-            ms(sum.readback)
+            ms(|t| t.upload),
+            ms(|t| t.gpu),
+            ms(|t| t.readback)
         );
     }
 }

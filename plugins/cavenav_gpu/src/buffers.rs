@@ -15,7 +15,10 @@ pub(crate) struct Growable {
 }
 
 impl Growable {
+    /// A buffer of `bytes` to start with, or of the device's limit if that is smaller (it
+    /// grows on demand; a request above the limit fails then, naming it).
     pub(crate) fn new(gpu: &Gpu, what: &'static str, usage: wgpu::BufferUsages, bytes: u64) -> Result<Self, GpuError> {
+        let bytes = bytes.min(gpu.buffer_limit(usage) & !3);
         Ok(Self { what, usage, buffer: gpu.buffer(what, bytes, usage)? })
     }
 

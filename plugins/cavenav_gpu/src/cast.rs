@@ -1,5 +1,6 @@
 //! One batch: upload the poses, dispatch, read the readings back.
 
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 use cavenav_core::{Camera, CaveMap, Lidar};
@@ -28,6 +29,40 @@ impl Want {
     pub const BOTH: Want = Want { lidar: true, camera: true };
 }
 
+/// Which agents of a batch have their readings copied back to the host, as index ranges into
+/// the batch: the dispatch computes every agent of the batch, and only these ranges leave the
+/// GPU (an agent outside both costs no readback at all). Ranges reaching past the batch are cut
+/// to it.
+///
+/// Order a batch so that the agents whose images are read come first and those whose LiDAR is
+/// read form one run (e.g. camera only, both, LiDAR only, neither), and every case is two ranges.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct Readback {
+    /// Agents whose LiDAR comes back.
+    pub lidar: Range<usize>,
+    /// Agents whose image comes back.
+    pub camera: Range<usize>,
+}
+
+impl Readback {
+    /// Every agent of a batch of `agents`.
+    pub fn all(agents: usize) -> Self {
+        Self { lidar: 0..agents, camera: 0..agents }
+    }
+
+    /// No agent: the batch is computed and stays on the GPU.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// The part of `range` inside the pass over agents `base .. base + count`, relative to `base`.
+    pub(crate) fn within(range: &Range<usize>, base: usize, count: usize) -> Range<usize> {
+        let start = range.start.clamp(base, base + count);
+        let end = range.end.clamp(start, base + count);
+        start - base..end - base
+    }
+}
+
 /// Where the time of one batch went, measured on the host (and on the GPU's own clock where
 /// the adapter has timestamp queries).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -46,6 +81,8 @@ pub struct CastTimings {
     pub dispatch: Option<Duration>,
     /// Copying the mapped results into the `Lidar` / `Camera` components.
     pub readback: Duration,
+    /// Bytes copied back from the GPU (LiDAR and images of the agents in the [`Readback`]).
+    pub readback_bytes: u64,
 }
 
 impl CastTimings {
@@ -59,6 +96,7 @@ impl CastTimings {
         self.upload += other.upload;
         self.gpu += other.gpu;
         self.readback += other.readback;
+        self.readback_bytes += other.readback_bytes;
         self.dispatch = match (self.dispatch, other.dispatch) {
             (Some(a), Some(b)) => Some(a + b),
             (a, b) => a.or(b),
@@ -67,7 +105,7 @@ impl CastTimings {
 }
 
 /// One agent's results in mapped GPU memory, valid during the [`GpuSensors::cast_each`]
-/// callback.
+/// callback. A sensor that was not cast, or not read back for this agent, is absent.
 #[derive(Clone, Copy, Debug)]
 pub struct Reading<'a> {
     pub(crate) lidar: Option<&'a [u8]>,
@@ -77,14 +115,14 @@ pub struct Reading<'a> {
 }
 
 impl Reading<'_> {
-    /// Writes the LiDAR scan into `out` (reusing its allocations); false when the batch cast
-    /// no LiDAR.
+    /// Writes the LiDAR scan into `out` (reusing its allocations); false (leaving `out` alone)
+    /// when the batch cast no LiDAR or did not read this agent's back.
     pub fn lidar_into(&self, out: &mut Lidar) -> bool {
         self.lidar.map(|bytes| decode_lidar(bytes, out)).is_some()
     }
 
-    /// Writes the image into `out` (reusing its buffer); false when the batch rendered no
-    /// camera.
+    /// Writes the image into `out` (reusing its buffer); false (leaving `out` alone) when the
+    /// batch rendered no camera or did not read this agent's back.
     pub fn camera_into(&self, out: &mut Camera) -> bool {
         self.pixels.map(|bytes| decode_camera(bytes, self.width, self.height, out)).is_some()
     }
@@ -143,7 +181,7 @@ impl GpuSensors {
         want: Want,
         mut deliver: impl FnMut(usize, Reading<'_>),
     ) -> Result<CastTimings, GpuError> {
-        self.run(agents, want, &mut |base, readings| {
+        self.run(agents, want, &Readback::all(agents.len()), &mut |base, readings| {
             for (i, reading) in readings.iter().enumerate() {
                 deliver(base + i, *reading);
             }
@@ -160,10 +198,24 @@ impl GpuSensors {
         items: &mut [T],
         deliver: impl Fn(&mut T, Reading<'_>) + Sync,
     ) -> Result<CastTimings, GpuError> {
+        self.cast_par_readback(agents, want, &Readback::all(agents.len()), items, deliver)
+    }
+
+    /// As [`Self::cast_par`], copying back only the readings `readback` names: every agent is
+    /// computed, and `deliver` is called for every agent, with the sensors outside `readback`
+    /// absent from its [`Reading`].
+    pub fn cast_par_readback<T: Send>(
+        &mut self,
+        agents: &[AgentPose],
+        want: Want,
+        readback: &Readback,
+        items: &mut [T],
+        deliver: impl Fn(&mut T, Reading<'_>) + Sync,
+    ) -> Result<CastTimings, GpuError> {
         if items.len() != agents.len() {
             return Err(GpuError::BadRequest(format!("{} items for {} agents", items.len(), agents.len())));
         }
-        self.run(agents, want, &mut |base, readings| {
+        self.run(agents, want, readback, &mut |base, readings| {
             items[base..base + readings.len()]
                 .par_iter_mut()
                 .zip(readings.par_iter())
@@ -174,7 +226,13 @@ impl GpuSensors {
 
     /// Checks the request, uploads the agents and runs the passes; `sink(base, readings)`
     /// receives each pass's readings (agents `base ..`).
-    fn run(&mut self, agents: &[AgentPose], want: Want, sink: &mut dyn FnMut(usize, &[Reading<'_>])) -> Result<CastTimings, GpuError> {
+    pub(crate) fn run(
+        &mut self,
+        agents: &[AgentPose],
+        want: Want,
+        readback: &Readback,
+        sink: &mut dyn FnMut(usize, &[Reading<'_>]),
+    ) -> Result<CastTimings, GpuError> {
         self.gpu.check_alive()?;
         let Some(layout) = self.layout.as_ref() else {
             return Err(GpuError::BadRequest("cast before configure: no sensor settings".into()));
@@ -204,7 +262,11 @@ impl GpuSensors {
         let mut base = 0;
         while base < agents.len() {
             let count = per_pass.min(agents.len() - base);
-            let timings = self.pass(base as u32, count as u32, want, sink)?;
+            let back = Readback {
+                lidar: Readback::within(&readback.lidar, base, count),
+                camera: Readback::within(&readback.camera, base, count),
+            };
+            let timings = self.pass(base as u32, count as u32, want, &back, sink)?;
             total.add(&timings);
             base += count;
         }

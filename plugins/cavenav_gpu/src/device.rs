@@ -28,6 +28,11 @@ pub struct GpuOptions {
     /// Most agents in one dispatch (`None`: as many as the device's buffer limits allow). A
     /// batch with more agents takes several dispatches.
     pub max_agents_per_pass: Option<u32>,
+    /// Most bytes in any one buffer the caster allocates (`None`: the device's own limits,
+    /// `max_buffer_size` and `max_storage_buffer_binding_size`). A cap below one agent's image
+    /// (12 KiB for the paper camera) makes every cast fail with [`GpuError::TooLarge`]: for
+    /// testing the fallback on a small adapter, or to leave memory to other work.
+    pub max_buffer_bytes: Option<u64>,
     /// Time each dispatch on the GPU's clock ([`crate::CastTimings::dispatch`]), where the
     /// adapter has timestamp queries. Costs one more wait per batch: for benchmarks.
     pub profile: bool,
@@ -41,6 +46,7 @@ impl Default for GpuOptions {
             force_fallback_adapter: false,
             timeout: Duration::from_secs(120),
             max_agents_per_pass: None,
+            max_buffer_bytes: None,
             profile: false,
         }
     }
@@ -163,7 +169,7 @@ pub(crate) fn open(options: &GpuOptions) -> Result<Gpu, GpuError> {
     };
     let summary = AdapterSummary::of(&adapter.get_info());
     check_suitable(&adapter, &summary)?;
-    let limits = adapter.limits();
+    let mut limits = adapter.limits();
     let timestamps = options.profile && adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
     let required_features = if timestamps { wgpu::Features::TIMESTAMP_QUERY } else { wgpu::Features::empty() };
     let (device, queue) = block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -188,6 +194,11 @@ pub(crate) fn open(options: &GpuOptions) -> Result<Gpu, GpuError> {
         })
     }));
     let timestamp_period_ns = queue.get_timestamp_period();
+    // The caster's own view of the limits (the device keeps the adapter's).
+    if let Some(cap) = options.max_buffer_bytes {
+        limits.max_buffer_size = limits.max_buffer_size.min(cap);
+        limits.max_storage_buffer_binding_size = limits.max_storage_buffer_binding_size.min(cap);
+    }
     Ok(Gpu {
         device,
         queue,
@@ -276,6 +287,16 @@ impl Gpu {
         Ok(made)
     }
 
+    /// The largest buffer of `usage` the device allows (storage buffers are bound whole, so
+    /// the binding limit applies to them).
+    pub(crate) fn buffer_limit(&self, usage: wgpu::BufferUsages) -> u64 {
+        if usage.contains(wgpu::BufferUsages::STORAGE) {
+            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
+        } else {
+            self.limits.max_buffer_size
+        }
+    }
+
     /// A buffer of `size` bytes (at least 4), after checking the device's limits.
     pub(crate) fn buffer(
         &self,
@@ -284,12 +305,7 @@ impl Gpu {
         usage: wgpu::BufferUsages,
     ) -> Result<wgpu::Buffer, GpuError> {
         let size = size.max(4).next_multiple_of(4);
-        let storage = usage.contains(wgpu::BufferUsages::STORAGE);
-        let limit = if storage {
-            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
-        } else {
-            self.limits.max_buffer_size
-        };
+        let limit = self.buffer_limit(usage);
         if size > limit {
             return Err(GpuError::TooLarge { what, needed: size, limit });
         }

@@ -41,8 +41,9 @@ pub enum GpuError {
         /// Its size.
         bytes: u64,
     },
-    /// A request exceeds a limit of the device.
-    #[error("{what} needs {needed} but the GPU allows at most {limit}")]
+    /// A buffer request exceeds the device's limit on one buffer (`max_buffer_size`, or
+    /// `max_storage_buffer_binding_size` for a storage buffer).
+    #[error("{what} needs a buffer of {needed} bytes but the GPU allows at most {limit} bytes per buffer")]
     TooLarge {
         /// What was asked for.
         what: &'static str,
@@ -93,5 +94,11 @@ impl GpuError {
     /// or rejected a command (a bug); a new [`crate::GpuSensors`] is needed.
     pub fn is_fatal(&self) -> bool {
         matches!(self, GpuError::DeviceLost(_) | GpuError::Timeout { .. } | GpuError::Validation { .. })
+    }
+
+    /// True when the GPU cannot hold this run's work: an allocation failed or a buffer would
+    /// exceed the device's limits. Unlike a bad request, retrying next tick fails the same way.
+    pub fn is_out_of_memory(&self) -> bool {
+        matches!(self, GpuError::OutOfMemory { .. } | GpuError::TooLarge { .. })
     }
 }

@@ -3,7 +3,7 @@
 
 use image::RgbImage;
 
-use crate::cast::Want;
+use crate::cast::{Readback, Want};
 use crate::error::GpuError;
 use crate::layout::AgentPose;
 use crate::sensors::GpuSensors;
@@ -26,8 +26,9 @@ impl GpuSensors {
         let per_atlas = ((max_side / height).max(1) as usize).min(self.agents_per_pass(camera_only)?);
         let mut images = Vec::with_capacity(agents.len());
         for chunk in agents.chunks(per_atlas) {
-            // The cast leaves this chunk's images in the camera output buffer.
-            self.cast_each(chunk, camera_only, |_, _| {})?;
+            // The cast leaves this chunk's images in the camera output buffer (nothing is read
+            // back through the cast's buffers).
+            self.run(chunk, camera_only, &Readback::none(), &mut |_, _| {})?;
             images.extend(self.read_atlas(chunk.len() as u32, width, height)?);
         }
         Ok(images)

@@ -13,12 +13,14 @@ mod sensors;
 pub mod testing;
 mod timestamps;
 
-pub use cast::{CastTimings, Reading, Want};
+pub use cast::{CastTimings, Readback, Reading, Want};
 pub use device::{AdapterSummary, GpuOptions};
 pub use error::GpuError;
 pub use frames::png_bytes;
 pub use layout::{AgentPose, GPU_MAX_CAMERA_HEIGHT, GPU_MAX_CAMERA_WIDTH};
-pub use plugin::{cast_sensors_on_gpu, open_backend, GpuSensorStatus, GpuSensorsPlugin, SensorChoice};
+pub use plugin::{
+    cast_sensors_on_gpu, open_backend, senses_on_gpu, GpuSensorStatus, GpuSensorsPlugin, ReadbackRules, SensorChoice,
+};
 pub use sensors::GpuSensors;
 
 /// The usual imports for sensing on the GPU.

@@ -1,15 +1,20 @@
 //! The ECS side: choosing the backend, and the system that senses every running agent on the
-//! GPU in one dispatch per tick.
-
+//! GPU in one dispatch per tick, reading back only what is consumed.
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use bevy_ecs::schedule::ScheduleCleanupPolicy;
-use cavenav_core::{Camera, CaveMap, Environment, Episode, EpisodeStatus, InEnv, Lidar, Pose, SimTick, TickSystems};
-use cavenav_sensors::{cast_lidar_rays, prepare_sensor_tables, render_cameras, SensorTables, SensorsPlugin};
+use bevy_ecs::system::SystemParam;
+use cavenav_core::{
+    Camera, CaveMap, Driver, Environment, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, ObservationFeatures, Pose,
+    SimTick, TickSystems,
+};
+use cavenav_sensors::{
+    cast_lidar_rays, prepare_sensor_tables, render_cameras, SensorBackend, SensorConsumers, SensorReadback,
+    SensorTables, SensorsPlugin,
+};
 use rayon::prelude::*;
 
-use crate::cast::Want;
+use crate::cast::{Readback, Want};
 use crate::error::GpuError;
 use crate::layout::AgentPose;
 use crate::sensors::GpuSensors;
@@ -50,36 +55,58 @@ pub fn open_backend(choice: SensorChoice) -> Result<Option<GpuSensors>, GpuError
     }
 }
 
-/// Why the GPU system sensed on the CPU instead, if it did (for logs and reports).
+/// What the GPU sensing system has done, and why it left the GPU if it did.
 #[derive(Resource, Debug, Clone, Default, PartialEq)]
 pub struct GpuSensorStatus {
-    /// The GPU failed for good (device lost, timeout): every later tick senses on the CPU.
+    /// Why the GPU was given up for the rest of the run (device lost, hung, out of memory);
+    /// [`SensorBackend`] is then `Cpu` and the CPU systems sense.
     pub failed: Option<GpuError>,
     /// The last tick sensed on the CPU for this reason (settings the GPU does not support, or
     /// a request that failed); cleared by a tick that ran on the GPU.
     pub cpu_reason: Option<String>,
     /// Ticks sensed on the GPU.
     pub gpu_ticks: u64,
-    /// Ticks sensed on the CPU by this system.
+    /// Ticks the GPU system sensed on the CPU for a reason of that tick ([`Self::cpu_reason`]).
     pub cpu_ticks: u64,
+    /// Ticks with running agents none of whose sensors anyone reads: nothing was dispatched.
+    pub unread_ticks: u64,
+    /// Readings copied back from the GPU, summed over ticks: `(LiDAR scans, camera images)`.
+    pub read_back: (u64, u64),
     /// The environment entity whose map each GPU map slot holds (slot = `Environment::slot`).
     slot_owners: Vec<Option<Entity>>,
 }
 
-/// Senses every running agent on the GPU, replacing the CPU systems of [`SensorsPlugin`]
-/// (adding that plugin first if needed).
+/// Senses every running agent on the GPU in one dispatch per tick, in place of the CPU
+/// systems of [`SensorsPlugin`] (adding that plugin first if needed).
 ///
 /// Resources: [`GpuSensors`] (taken as is when already inserted, e.g. from [`open_backend`];
-/// otherwise opened per the plugin's [`SensorChoice`]) and [`GpuSensorStatus`]. When no GPU is
-/// used (CPU chosen, or none found), the plugin adds nothing and the CPU systems stay.
+/// otherwise opened per the plugin's [`SensorChoice`]), [`SensorBackend::Gpu`] and
+/// [`GpuSensorStatus`]. When no GPU is used (CPU chosen, or none found) the plugin adds
+/// nothing but [`SensorBackend::Cpu`], and the CPU systems sense.
 ///
-/// Systems, in [`SimTick`] inside [`TickSystems::Sense`], after [`prepare_sensor_tables`]:
-/// - [`cast_sensors_on_gpu`]: uploads the maps of environments whose map changed, then casts
-///   the LiDAR and camera of every agent whose episode is running in one dispatch, and writes
-///   the readings into their [`Lidar`] and [`Camera`]. If the GPU fails it logs why once and
-///   senses on the CPU from then on, so a run never stops for it.
+/// Systems, in [`SimTick`] inside [`TickSystems::Sense`], after [`prepare_sensor_tables`] and
+/// before [`cast_lidar_rays`] / [`render_cameras`] (so systems ordered after those still see
+/// this one's readings):
+/// - [`cast_sensors_on_gpu`], under [`SensorBackend::Gpu`] only: uploads the maps of
+///   environments whose map changed, casts the LiDAR and camera of every agent whose episode
+///   is running in one dispatch, and copies back into [`Lidar`] / [`Camera`] only the readings
+///   someone consumes this tick.
 ///
-/// Systems ordered after `cast_lidar_rays` / `render_cameras` stay after this one.
+/// **Readback only where consumed.** An agent's readings come back when its
+/// [`SensorReadback`] component, its [`Driver`]'s entry in [`SensorConsumers`] (expert, policy
+/// and teleop read both sensors, the oracle neither), an [`ExpertLabel`], or the App's
+/// [`ObservationFeatures`] (the recorder: every agent) say they are read. The batch is ordered
+/// so that those agents form two ranges (images first), and only these leave the GPU: an
+/// agent nobody reads costs its share of the dispatch and no copy, and its components are not
+/// touched (no change detection fires). A tick where nobody reads anything dispatches nothing.
+/// A consumer the rules do not know of (a frame dump, a viewer) declares itself with
+/// [`SensorReadback`] on its agents or [`SensorConsumers::every_agent`].
+///
+/// **Failures.** A lost or hung device, a rejected command, or a buffer the device cannot hold
+/// (out of memory, above `max_storage_buffer_binding_size`) switches [`SensorBackend`] to `Cpu`
+/// for the rest of the run, logged once: the CPU systems sense that same tick on. Settings the
+/// GPU caster does not support (a camera wider than 1024 columns) are sensed on the CPU by this
+/// system, tick by tick, until the preset changes back.
 #[derive(Clone, Copy, Debug)]
 pub struct GpuSensorsPlugin {
     /// What to open when no [`GpuSensors`] resource is present.
@@ -103,18 +130,23 @@ impl Plugin for GpuSensorsPlugin {
                 Ok(Some(gpu)) => {
                     app.insert_resource(gpu);
                 }
-                Ok(None) => return,
+                Ok(None) => {
+                    app.insert_resource(SensorBackend::Cpu);
+                    return;
+                }
                 Err(e) => {
                     tracing::error!("sensors: CPU, because the GPU asked for cannot be used: {e}");
+                    app.insert_resource(SensorBackend::Cpu);
                     return;
                 }
             }
         }
+        app.insert_resource(SensorBackend::Gpu);
         app.init_resource::<GpuSensorStatus>();
-        take_over_cpu_sensor_systems(app);
         app.add_systems(
             SimTick,
             cast_sensors_on_gpu
+                .run_if(senses_on_gpu)
                 .in_set(TickSystems::Sense)
                 .after(prepare_sensor_tables)
                 .before(cast_lidar_rays)
@@ -123,82 +155,122 @@ impl Plugin for GpuSensorsPlugin {
     }
 }
 
-/// Removes the CPU sensor systems from [`SimTick`] (their system sets stay, so systems ordered
-/// after them still run after the GPU system, which is ordered before those sets).
-///
-/// `SensorBackend` has no GPU variant yet; once it has, inserting `SensorBackend::Gpu` and
-/// having the CPU systems skip themselves replaces this removal.
-fn take_over_cpu_sensor_systems(app: &mut App) {
-    for removed in [
-        app.remove_systems_in_set(SimTick, cast_lidar_rays, ScheduleCleanupPolicy::RemoveSystemsOnly),
-        app.remove_systems_in_set(SimTick, render_cameras, ScheduleCleanupPolicy::RemoveSystemsOnly),
-    ] {
-        if let Err(e) = removed {
-            tracing::warn!("could not remove a CPU sensor system ({e}); both backends will sense");
-        }
-    }
+/// Run condition of [`cast_sensors_on_gpu`]: true under [`SensorBackend::Gpu`].
+pub fn senses_on_gpu(backend: Option<Res<SensorBackend>>) -> bool {
+    backend.is_some_and(|b| *b == SensorBackend::Gpu)
 }
 
-/// One agent to sense: its pose and the components to fill.
+/// One running agent: its pose, what is read of it, and the components to fill.
 struct Work<'w> {
     agent: AgentPose,
     map: &'w CaveMap,
+    read: SensorReadback,
     lidar: Option<Mut<'w, Lidar>>,
     camera: Option<Mut<'w, Camera>>,
 }
 
+impl Work<'_> {
+    /// Place in the batch: images read first, then the LiDAR-only agents, unread ones last,
+    /// so that both readbacks are one range each.
+    fn batch_rank(&self) -> u8 {
+        match (self.read.camera, self.read.lidar) {
+            (true, false) => 0,
+            (true, true) => 1,
+            (false, true) => 2,
+            (false, false) => 3,
+        }
+    }
+}
+
+/// An agent as the GPU system sees it.
+type AgentItem<'w> = (
+    &'w InEnv,
+    &'w Pose,
+    Option<&'w Driver>,
+    Option<&'w SensorReadback>,
+    Has<ExpertLabel>,
+    Option<Mut<'w, Lidar>>,
+    Option<Mut<'w, Camera>>,
+);
+
+/// What [`cast_sensors_on_gpu`] reads to know whose sensors are consumed: the
+/// [`SensorConsumers`] rules and the App's [`ObservationFeatures`], if it has any.
+#[derive(SystemParam)]
+pub struct ReadbackRules<'w> {
+    rules: Res<'w, SensorConsumers>,
+    features: Option<Res<'w, ObservationFeatures>>,
+}
+
 /// Casts the sensors of every agent whose environment's episode is running: one upload per
-/// changed map, one dispatch, one readback. See [`GpuSensorsPlugin`].
+/// changed map, one dispatch, one readback of what is consumed. See [`GpuSensorsPlugin`].
 pub fn cast_sensors_on_gpu(
-    mut gpu: ResMut<GpuSensors>,
+    gpu: Option<ResMut<GpuSensors>>,
+    mut backend: ResMut<SensorBackend>,
     mut status: ResMut<GpuSensorStatus>,
     tables: Res<SensorTables>,
+    consumers: ReadbackRules,
     envs: Query<(Entity, &Environment, Ref<CaveMap>, &Episode)>,
-    mut agents: Query<(&InEnv, &Pose, Option<&mut Lidar>, Option<&mut Camera>)>,
+    mut agents: Query<AgentItem>,
 ) {
+    let Some(mut gpu) = gpu else {
+        give_up(&mut backend, &mut status, GpuError::BadRequest("the GpuSensors resource was removed".into()));
+        return;
+    };
     let (lidar, camera) = (tables.lidar().ok(), tables.camera().ok());
     if lidar.is_none() && camera.is_none() {
         return;
     }
+    let everyone = consumers.rules.every_running_agent(consumers.features.as_deref());
     let mut work: Vec<Work<'_>> = agents
         .iter_mut()
-        .filter_map(|(env, pose, l, c)| {
+        .filter_map(|(env, pose, driver, declared, labelled, l, c)| {
             let (_, environment, map, episode) = envs.get(env.0).ok()?;
-            (episode.status == EpisodeStatus::Running).then(|| Work {
-                agent: AgentPose { map: environment.slot, pose: *pose },
-                map: map.into_inner(),
-                lidar: l.filter(|_| lidar.is_some()),
-                camera: c.filter(|_| camera.is_some()),
+            (episode.status == EpisodeStatus::Running).then(|| {
+                let wanted = consumers.rules.readback(everyone, driver.copied(), labelled, declared.copied());
+                let (l, c) = (l.filter(|_| lidar.is_some()), c.filter(|_| camera.is_some()));
+                Work {
+                    agent: AgentPose { map: environment.slot, pose: *pose },
+                    map: map.into_inner(),
+                    read: SensorReadback { lidar: wanted.lidar && l.is_some(), camera: wanted.camera && c.is_some() },
+                    lidar: l,
+                    camera: c,
+                }
             })
         })
         .collect();
     if work.is_empty() {
         return;
     }
-    let on_gpu = match status.failed.clone() {
-        Some(_) => Err(None),
-        None => sense_on_gpu(&mut gpu, &mut status, &tables, &envs, &mut work).map_err(Some),
-    };
-    match on_gpu {
+    if !work.iter().any(|w| w.read.any()) {
+        status.unread_ticks += 1;
+        return;
+    }
+    work.sort_by_key(Work::batch_rank);
+    match sense_on_gpu(&mut gpu, &mut status, &tables, &envs, &mut work) {
         Ok(()) => {
             status.gpu_ticks += 1;
             status.cpu_reason = None;
         }
-        Err(error) => {
-            if let Some(e) = error {
-                let reason = e.to_string();
-                if e.is_fatal() {
-                    tracing::error!("GPU sensors failed ({reason}); sensing on the CPU from now on");
-                    status.failed = Some(e);
-                } else if status.cpu_reason.as_deref() != Some(reason.as_str()) {
-                    tracing::warn!("GPU sensors cannot run this tick ({reason}); sensing on the CPU");
-                }
-                status.cpu_reason = Some(reason);
+        Err(e) if e.is_fatal() || e.is_out_of_memory() => give_up(&mut backend, &mut status, e),
+        Err(e) => {
+            let reason = e.to_string();
+            if status.cpu_reason.as_deref() != Some(reason.as_str()) {
+                tracing::warn!("GPU sensors cannot run this tick ({reason}); sensing on the CPU");
             }
+            status.cpu_reason = Some(reason);
             sense_on_cpu(&tables, &mut work);
             status.cpu_ticks += 1;
         }
     }
+}
+
+/// Switches the run to the CPU systems for good (they sense this same tick, being ordered
+/// after the GPU system), saying why once.
+fn give_up(backend: &mut SensorBackend, status: &mut GpuSensorStatus, error: GpuError) {
+    tracing::error!("GPU sensors failed ({error}); sensing on the CPU for the rest of the run");
+    *backend = SensorBackend::Cpu;
+    status.cpu_reason = Some(error.to_string());
+    status.failed = Some(error);
 }
 
 fn sense_on_gpu(
@@ -222,20 +294,28 @@ fn sense_on_gpu(
             status.slot_owners[slot] = Some(entity);
         }
     }
-    let want = Want { lidar: work.iter().any(|w| w.lidar.is_some()), camera: work.iter().any(|w| w.camera.is_some()) };
+    // `work` is in batch order: images read first, then LiDAR-only, then unread.
+    let count = |pick: fn(&SensorReadback) -> bool| work.iter().filter(|w| pick(&w.read)).count();
+    let (cameras, lidars) = (count(|r| r.camera), count(|r| r.lidar));
+    let camera_only = count(|r| r.camera && !r.lidar);
+    let readback = Readback { lidar: camera_only..camera_only + lidars, camera: 0..cameras };
+    let want = Want { lidar: lidars > 0, camera: cameras > 0 };
     let poses: Vec<AgentPose> = work.iter().map(|w| w.agent).collect();
-    gpu.cast_par(&poses, want, work, |w, reading| {
-        if let Some(lidar) = w.lidar.as_mut() {
+    gpu.cast_par_readback(&poses, want, &readback, work, |w, reading| {
+        if let Some(lidar) = w.lidar.as_mut().filter(|_| w.read.lidar) {
             reading.lidar_into(lidar);
         }
-        if let Some(camera) = w.camera.as_mut() {
+        if let Some(camera) = w.camera.as_mut().filter(|_| w.read.camera) {
             reading.camera_into(camera);
         }
     })?;
+    status.read_back.0 += lidars as u64;
+    status.read_back.1 += cameras as u64;
     Ok(())
 }
 
-/// The CPU systems' work, for ticks the GPU cannot take.
+/// The CPU systems' work, for ticks the GPU cannot take: every running agent, read or not
+/// (as the CPU backend does).
 fn sense_on_cpu(tables: &SensorTables, work: &mut [Work<'_>]) {
     let (scanner, renderer) = (tables.lidar().ok(), tables.camera().ok());
     work.par_iter_mut().with_min_len(8).for_each(|w| {
@@ -262,10 +342,9 @@ mod tests {
         assert!(err.contains("cuda") && err.contains("cpu, gpu or auto"), "{err}");
     }
 
-    #[test]
-    fn a_lost_device_falls_back_to_the_cpu_for_good() {
+    /// A 20 x 20 room with one wall cell, running, and an expert-driven agent at its centre.
+    fn room_app(gpu: GpuSensors) -> (App, CaveMap, Entity, Pose) {
         use cavenav_core::{Agent, Cell};
-        let Some(gpu) = crate::testing::gpu_or_skip("a_lost_device_falls_back_to_the_cpu_for_good") else { return };
         let mut app = App::new();
         app.insert_resource(gpu);
         app.add_plugins(GpuSensorsPlugin { choice: SensorChoice::Gpu });
@@ -274,24 +353,70 @@ mod tests {
         let episode = Episode { status: EpisodeStatus::Running, ..Default::default() };
         let env = app.world_mut().spawn((Environment { slot: 0 }, map.clone(), episode)).id();
         let pose = Pose { position: glam::Vec2::new(10.5, 10.5), heading_deg: 0.0 };
-        let agent = app.world_mut().spawn((Agent, InEnv(env), pose, Lidar::default(), Camera::default())).id();
+        let components = (Agent, InEnv(env), pose, Driver::Expert, Lidar::default(), Camera::default());
+        let agent = app.world_mut().spawn(components).id();
+        (app, map, agent, pose)
+    }
+
+    /// The CPU caster's readings at `pose`.
+    fn cpu_readings(map: &CaveMap, pose: &Pose) -> (Lidar, Camera) {
+        let preset = cavenav_core::Preset::paper();
+        let (mut lidar, mut camera) = (Lidar::default(), Camera::default());
+        cavenav_sensors::scan_lidar(map, pose, &preset.lidar, &mut lidar).unwrap();
+        cavenav_sensors::render_camera(map, pose, &preset.camera, &mut camera).unwrap();
+        (lidar, camera)
+    }
+
+    fn readings(app: &App, agent: Entity) -> (Lidar, Camera) {
+        (app.world().get::<Lidar>(agent).unwrap().clone(), app.world().get::<Camera>(agent).unwrap().clone())
+    }
+
+    #[test]
+    fn a_lost_device_switches_the_backend_to_the_cpu_for_good() {
+        let Some(gpu) = crate::testing::gpu_or_skip("a_lost_device_switches_the_backend_to_the_cpu_for_good") else {
+            return;
+        };
+        let (mut app, map, agent, pose) = room_app(gpu);
+        assert_eq!(*app.world().resource::<SensorBackend>(), SensorBackend::Gpu);
         // Tick 1 runs on the GPU.
         app.world_mut().run_schedule(SimTick);
         assert_eq!(app.world().resource::<GpuSensorStatus>().gpu_ticks, 1);
-        // The device goes away; tick 2 still senses, on the CPU, and says why.
+        assert_eq!(readings(&app, agent), cpu_readings(&map, &pose));
+        // The device goes away; tick 2 still senses, with the CPU systems, and says why.
         app.world().resource::<GpuSensors>().gpu.device.destroy();
-        app.world_mut().get_mut::<Pose>(agent).unwrap().heading_deg = 90.0;
+        let turned = Pose { heading_deg: 90.0, ..pose };
+        *app.world_mut().get_mut::<Pose>(agent).unwrap() = turned;
         app.world_mut().run_schedule(SimTick);
         let status = app.world().resource::<GpuSensorStatus>().clone();
         assert!(status.failed.as_ref().is_some_and(GpuError::is_fatal), "{status:?}");
-        assert_eq!((status.gpu_ticks, status.cpu_ticks), (1, 1));
-        let preset = cavenav_core::Preset::paper();
-        let mut want = Lidar::default();
-        cavenav_sensors::scan_lidar(&map, &Pose { heading_deg: 90.0, ..pose }, &preset.lidar, &mut want).unwrap();
-        assert_eq!(app.world().get::<Lidar>(agent), Some(&want));
-        // Later ticks go straight to the CPU.
+        assert_eq!(*app.world().resource::<SensorBackend>(), SensorBackend::Cpu);
+        assert_eq!(readings(&app, agent), cpu_readings(&map, &turned));
+        // Tick 3: the GPU system no longer runs; the CPU systems keep sensing.
+        let again = Pose { heading_deg: 180.0, ..pose };
+        *app.world_mut().get_mut::<Pose>(agent).unwrap() = again;
         app.world_mut().run_schedule(SimTick);
-        assert_eq!(app.world().resource::<GpuSensorStatus>().cpu_ticks, 2);
+        let after = app.world().resource::<GpuSensorStatus>();
+        assert_eq!((after.gpu_ticks, after.cpu_ticks), (1, 0));
+        assert_eq!(readings(&app, agent), cpu_readings(&map, &again));
+    }
+
+    #[test]
+    fn a_buffer_the_device_cannot_hold_falls_back_to_the_cpu() {
+        if crate::testing::gpu_or_skip("a_buffer_the_device_cannot_hold_falls_back_to_the_cpu").is_none() {
+            return;
+        }
+        // A fake small adapter: no buffer above 8 KiB, below one 64 x 64 x 3 image.
+        let tiny = crate::GpuOptions { max_buffer_bytes: Some(8192), ..Default::default() };
+        let gpu = GpuSensors::with_options(&tiny).unwrap();
+        let (mut app, map, agent, pose) = room_app(gpu);
+        app.world_mut().run_schedule(SimTick);
+        let status = app.world().resource::<GpuSensorStatus>().clone();
+        let error = status.failed.clone().unwrap();
+        assert!(matches!(error, GpuError::TooLarge { needed: 12288, limit: 8192, .. }), "{error}");
+        let message = error.to_string();
+        assert!(message.contains("one agent's image") && message.contains("8192 bytes"), "{message}");
+        assert_eq!(*app.world().resource::<SensorBackend>(), SensorBackend::Cpu);
+        assert_eq!(readings(&app, agent), cpu_readings(&map, &pose), "the CPU sensed the failed tick");
     }
 
     #[test]
@@ -301,5 +426,6 @@ mod tests {
         assert!(app.is_plugin_added::<SensorsPlugin>());
         assert!(!app.world().contains_resource::<GpuSensors>());
         assert!(!app.world().contains_resource::<GpuSensorStatus>());
+        assert_eq!(*app.world().resource::<SensorBackend>(), SensorBackend::Cpu);
     }
 }

@@ -4,7 +4,7 @@
 mod common;
 
 use cavenav_core::{Camera, CameraSettings, CaveMap, Lidar, Preset};
-use cavenav_gpu::{png_bytes, AgentPose, GpuError, GpuOptions, GpuSensors, Want};
+use cavenav_gpu::{png_bytes, AgentPose, GpuError, GpuOptions, GpuSensors, Readback, Want};
 use cavenav_sensors::{CameraRenderer, LidarScanner};
 use common::{gpu_or_skip, pillar_map, Poses};
 
@@ -113,4 +113,71 @@ fn bad_requests_are_named() {
     assert!(msg(err).contains("no cells"));
     // An empty batch is fine.
     assert_eq!(gpu.cast(&[&map], &[], &mut [], &mut []).unwrap().agents, 0);
+}
+
+#[test]
+fn only_the_readback_ranges_leave_the_gpu() {
+    let Some(mut whole) = gpu_or_skip("only_the_readback_ranges_leave_the_gpu") else { return };
+    // Several dispatches, so the ranges cut across passes.
+    let mut split = GpuSensors::with_options(&GpuOptions { max_agents_per_pass: Some(6), ..Default::default() }).unwrap();
+    let (l, c) = paper_tables();
+    let map = pillar_map();
+    let batch = agents(&map, 40, 6);
+    for gpu in [&mut whole, &mut split] {
+        gpu.configure(Some(&l), Some(&c)).unwrap();
+        gpu.upload_map(0, &map).unwrap();
+    }
+    let (lidars, cameras) = cast(&mut whole, &map, &batch);
+    let readback = Readback { lidar: 5..31, camera: 0..17 };
+    for gpu in [&mut whole, &mut split] {
+        let mut got = vec![(Lidar::default(), Camera::default()); batch.len()];
+        let t = gpu
+            .cast_par_readback(&batch, Want::BOTH, &readback, &mut got, |(l, c), r| {
+                r.lidar_into(l);
+                r.camera_into(c);
+            })
+            .unwrap();
+        assert_eq!(t.readback_bytes, 26 * 20 * 4 + 17 * 64 * 64 * 3, "bytes copied back");
+        for (i, (lidar, camera)) in got.iter().enumerate() {
+            let want_lidar = if readback.lidar.contains(&i) { lidars[i].clone() } else { Lidar::default() };
+            let want_camera = if readback.camera.contains(&i) { cameras[i].clone() } else { Camera::default() };
+            assert_eq!((lidar, camera), (&want_lidar, &want_camera), "agent {i}");
+        }
+    }
+    // Nothing read back: the batch is computed, nothing is delivered, ranges past the end are cut.
+    let mut got = vec![(Lidar::default(), Camera::default()); batch.len()];
+    let t = whole
+        .cast_par_readback(&batch, Want::BOTH, &Readback { lidar: 40..99, camera: 0..0 }, &mut got, |(l, c), r| {
+            assert!(!r.lidar_into(l) && !r.camera_into(c));
+        })
+        .unwrap();
+    assert_eq!((t.agents, t.readback_bytes), (40, 0));
+    assert_eq!(Readback::none(), Readback { lidar: 0..0, camera: 0..0 });
+}
+
+#[test]
+fn buffers_above_the_device_limit_are_named() {
+    if gpu_or_skip("buffers_above_the_device_limit_are_named").is_none() {
+        return;
+    }
+    // 64 KiB per buffer: 5 images per dispatch, and 2048 agents' records (64 KiB) at most.
+    let small = GpuOptions { max_buffer_bytes: Some(1 << 16), ..Default::default() };
+    let mut gpu = GpuSensors::with_options(&small).unwrap();
+    let (l, c) = paper_tables();
+    gpu.configure(Some(&l), Some(&c)).unwrap();
+    let map = pillar_map();
+    let batch = agents(&map, 12, 7);
+    let (mut lidars, mut cameras) = (vec![Lidar::default(); 12], vec![Camera::default(); 12]);
+    let timings = gpu.cast(&[&map], &batch, &mut lidars, &mut cameras).unwrap();
+    assert_eq!(timings.passes, 3, "12 images of 12 KiB in buffers of 64 KiB");
+    for (i, a) in batch.iter().enumerate() {
+        let mut want = Lidar::default();
+        l.scan(&map, &a.pose, &mut want);
+        assert_eq!(lidars[i], want, "agent {i}");
+    }
+    // 8192 agents' records need 256 KiB in one buffer.
+    let many = agents(&map, 8192, 8);
+    let err = gpu.cast_each(&many, Want::BOTH, |_, _| {}).unwrap_err();
+    assert!(err.is_out_of_memory(), "{err}");
+    assert_eq!(err.to_string(), "agents needs a buffer of 262144 bytes but the GPU allows at most 65536 bytes per buffer");
 }

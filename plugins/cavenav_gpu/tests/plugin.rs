@@ -1,15 +1,16 @@
 //! The ECS plugin: the GPU system replaces the CPU systems and fills the same components with
-//! the same values, tick by tick.
+//! the same values, tick by tick, for the agents whose sensors someone reads.
 
 mod common;
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Agent, Camera, CaveMap, Environment, Episode, EpisodeStatus, InEnv, Lidar, Pose, Preset, SimTick, TickSystems,
+    Agent, Camera, CaveMap, Driver, Environment, Episode, EpisodeStatus, InEnv, Lidar, ObservationFeatures, Pose,
+    Preset, SimTick, TickSystems,
 };
 use cavenav_gpu::{GpuSensorStatus, GpuSensors, GpuSensorsPlugin, SensorChoice};
-use cavenav_sensors::{render_cameras, SensorsPlugin};
+use cavenav_sensors::{render_cameras, SensorConsumers, SensorReadback, SensorsPlugin};
 use common::{gpu_or_skip, pillar_map, Poses};
 use glam::UVec2;
 
@@ -24,7 +25,8 @@ fn test_app(gpu: Option<GpuSensors>) -> App {
     app
 }
 
-/// Three environments on the pillar map (the third idle) with four agents each.
+/// Three environments on the pillar map (the third idle) with four expert-driven agents each
+/// (the expert reads both sensors).
 fn populate(app: &mut App) -> Vec<Entity> {
     let map = pillar_map();
     let mut poses = Poses::new(5);
@@ -35,7 +37,8 @@ fn populate(app: &mut App) -> Vec<Entity> {
         let env = app.world_mut().spawn((Environment { slot }, map.clone(), episode)).id();
         for _ in 0..4 {
             let pose = poses.pose(&map);
-            agents.push(app.world_mut().spawn((Agent, InEnv(env), pose, Lidar::default(), Camera::default())).id());
+            let components = (Agent, InEnv(env), pose, Driver::Expert, Lidar::default(), Camera::default());
+            agents.push(app.world_mut().spawn(components).id());
         }
     }
     agents
@@ -101,9 +104,9 @@ fn the_cpu_systems_are_replaced_and_later_systems_see_gpu_readings() {
     let (on_gpu, on_cpu) = (with_reader(Some(gpu)), with_reader(None));
     assert_eq!(on_gpu.world().resource::<Seen>().0, 8, "the reader ran after the GPU wrote the 8 running agents");
     // Names need bevy's debug feature: count instead. The GPU app has the CPU app's systems
-    // less the two CPU sensor systems, plus its own.
+    // (which skip themselves under the GPU backend) plus its own.
     let systems = |app: &App| app.get_schedule(SimTick).unwrap().systems().unwrap().count();
-    assert_eq!(systems(&on_gpu), systems(&on_cpu) - 2 + 1);
+    assert_eq!(systems(&on_gpu), systems(&on_cpu) + 1);
 }
 
 #[test]
@@ -149,4 +152,99 @@ fn settings_the_gpu_cannot_render_fall_back_to_the_cpu() {
     tick(&mut on_cpu);
     assert_eq!(readings(&on_gpu, &a), readings(&on_cpu, &b));
     assert_eq!(on_gpu.world().resource::<GpuSensorStatus>().gpu_ticks, 1);
+}
+
+/// One running environment on the pillar map with one agent per `(driver, declared readback)`.
+fn consumers_app(app: &mut App, agents: &[(Option<Driver>, Option<SensorReadback>)]) -> Vec<Entity> {
+    let map = pillar_map();
+    let mut poses = Poses::new(9);
+    let episode = Episode { status: EpisodeStatus::Running, max_steps: 2000, ..Default::default() };
+    let env = app.world_mut().spawn((Environment { slot: 0 }, map.clone(), episode)).id();
+    agents
+        .iter()
+        .map(|(driver, declared)| {
+            let mut agent = app.world_mut().spawn((Agent, InEnv(env), poses.pose(&map), Lidar::default(), Camera::default()));
+            if let Some(d) = driver {
+                agent.insert(*d);
+            }
+            if let Some(r) = declared {
+                agent.insert(*r);
+            }
+            agent.id()
+        })
+        .collect()
+}
+
+#[test]
+fn only_consumed_readings_are_read_back_and_they_are_the_cpus() {
+    let Some(gpu) = gpu_or_skip("only_consumed_readings_are_read_back_and_they_are_the_cpus") else { return };
+    let kinds = [
+        // 0: nobody reads it; 1: a LiDAR reader declared itself; 2: the expert reads both;
+        // 3: a viewer of the oracle's camera; 4: no driver, no consumer.
+        (Some(Driver::Oracle), None),
+        (None, Some(SensorReadback::LIDAR)),
+        (Some(Driver::Expert), None),
+        (Some(Driver::Oracle), Some(SensorReadback::CAMERA)),
+        (None, None),
+    ];
+    let (mut on_gpu, mut on_cpu) = (test_app(Some(gpu)), test_app(None));
+    let (a, b) = (consumers_app(&mut on_gpu, &kinds), consumers_app(&mut on_cpu, &kinds));
+    for app in [&mut on_gpu, &mut on_cpu] {
+        tick(app);
+    }
+    let (gpu, cpu) = (readings(&on_gpu, &a), readings(&on_cpu, &b));
+    let none = (Lidar::default(), Camera::default());
+    assert_eq!(gpu[0], none, "the unread oracle agent got no readback");
+    assert_eq!(gpu[4], none, "the agent without consumers got no readback");
+    assert_eq!(gpu[1], (cpu[1].0.clone(), Camera::default()), "only the LiDAR came back");
+    assert_eq!(gpu[2], cpu[2], "the expert's agent got exactly the CPU's readings");
+    assert_eq!(gpu[3], (Lidar::default(), cpu[3].1.clone()), "only the camera came back");
+    let status = on_gpu.world().resource::<GpuSensorStatus>();
+    assert_eq!((status.gpu_ticks, status.read_back), (1, (2, 2)));
+    // Tick 2: unread agents' components are not even touched, so change detection stays
+    // meaningful (spawning marked every camera changed; clear that first).
+    on_gpu.world_mut().clear_trackers();
+    tick(&mut on_gpu);
+    let mut changed = on_gpu.world_mut().query_filtered::<Entity, Changed<Camera>>();
+    let mut written: Vec<Entity> = changed.iter(on_gpu.world()).collect();
+    written.sort();
+    let mut readers = vec![a[2], a[3]];
+    readers.sort();
+    assert_eq!(written, readers, "only the camera readers' images were written");
+}
+
+#[test]
+fn a_tick_nobody_reads_dispatches_nothing() {
+    let Some(gpu) = gpu_or_skip("a_tick_nobody_reads_dispatches_nothing") else { return };
+    let mut app = test_app(Some(gpu));
+    let agents = consumers_app(&mut app, &[(Some(Driver::Oracle), None), (None, None)]);
+    tick(&mut app);
+    let status = app.world().resource::<GpuSensorStatus>();
+    assert_eq!((status.gpu_ticks, status.unread_ticks, status.read_back), (0, 1, (0, 0)));
+    assert_eq!(readings(&app, &agents)[0], (Lidar::default(), Camera::default()));
+}
+
+#[test]
+fn app_wide_consumers_read_every_agent() {
+    if gpu_or_skip("app_wide_consumers_read_every_agent").is_none() {
+        return;
+    }
+    let kinds = [(Some(Driver::Oracle), None), (None, None)];
+    // A recorder's observation features (camera and LiDAR) make every agent read, and so does
+    // a frame dump declaring `every_agent`.
+    let setups: [fn(&mut App); 2] = [
+        |app| {
+            ObservationFeatures::init(app.world_mut());
+        },
+        |app| app.world_mut().resource_mut::<SensorConsumers>().every_agent = SensorReadback::BOTH,
+    ];
+    for setup in setups {
+        let (mut on_gpu, mut on_cpu) = (test_app(Some(GpuSensors::new().unwrap())), test_app(None));
+        setup(&mut on_gpu);
+        let (a, b) = (consumers_app(&mut on_gpu, &kinds), consumers_app(&mut on_cpu, &kinds));
+        tick(&mut on_gpu);
+        tick(&mut on_cpu);
+        assert_eq!(readings(&on_gpu, &a), readings(&on_cpu, &b));
+        assert_eq!(on_gpu.world().resource::<GpuSensorStatus>().read_back, (2, 2));
+    }
 }

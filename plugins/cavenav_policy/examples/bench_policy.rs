@@ -107,11 +107,17 @@ fn batch_data(
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut steps = 15;
+    let mut config = ModelConfig::paper();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--steps" => steps = args.next().ok_or("--steps needs a number")?.parse()?,
-            other => return Err(format!("unknown argument `{other}` (use --steps N)").into()),
+            "--config" => {
+                let name = args.next().ok_or("--config needs a name")?;
+                config = ModelConfig::builtin(&name)
+                    .ok_or_else(|| format!("no built-in config `{name}`: {:?}", ModelConfig::BUILTIN))?;
+            }
+            other => return Err(format!("unknown argument `{other}` (use --steps N, --config NAME)").into()),
         }
     }
     let threads = rayon::current_num_threads();
@@ -122,11 +128,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         gemm_peak(1024, gemm::Parallelism::None)
     );
 
-    let config = ModelConfig::paper();
     let flops = config.flops_per_sample()?;
     let mut net = PolicyNet::init(&config, 0)?;
     println!(
-        "paper network: {} parameters, {:.1} MFLOP forward + {:.1} MFLOP backward per sample",
+        "`{}` network: {} parameters, {:.1} MFLOP forward + {:.1} MFLOP backward per sample",
+        config.name,
         net.num_params(),
         flops.forward as f64 / 1e6,
         flops.backward as f64 / 1e6

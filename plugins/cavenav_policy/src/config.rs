@@ -34,6 +34,11 @@ pub struct ModelConfig {
     pub conv_padding: Padding,
     /// Widths of the LiDAR branch's dense layers (may be empty: raw LiDAR joins the fusion).
     pub lidar_widths: Vec<usize>,
+    /// Beyond the paper: the action applied at the previous tick, one-hot, joins the LiDAR
+    /// branch's input (so that branch reads `lidar_rays + actions` values). It tells the network
+    /// which way it was already turning, which the scripted expert also knows; without it a
+    /// memoryless policy dithers left-right where the expert's choice is a close call.
+    pub previous_action: bool,
     /// Widths of the hidden dense layers after the concatenation.
     pub head_widths: Vec<usize>,
     /// Number of actions (output logits).
@@ -71,8 +76,35 @@ impl ModelConfig {
             conv_stride: 1,
             conv_padding: Padding::Same,
             lidar_widths: vec![64, 64],
+            previous_action: false,
             head_widths: vec![128, 64, 32, 16],
             actions: 3,
+        }
+    }
+
+    /// The pipeline's default: the paper's layers with stride-2 convolutions (64x64 -> 32x32 ->
+    /// 16x16), so the fusion layer reads 4,096 image features instead of 65,536, and the previous
+    /// action as an input (see [`ModelConfig::previous_action`]). About 13x fewer
+    /// FLOPs than the paper's network, so thousands of evaluation episodes fit in minutes on a
+    /// laptop CPU.
+    pub fn fast() -> Self {
+        Self {
+            name: "fast".into(),
+            conv_stride: 2,
+            previous_action: true,
+            ..Self::paper()
+        }
+    }
+
+    /// The built-in configs by name: `paper` and `fast`.
+    pub const BUILTIN: &'static [&'static str] = &["paper", "fast"];
+
+    /// The built-in config called `name`, if there is one.
+    pub fn builtin(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "fast" => Some(Self::fast()),
+            _ => None,
         }
     }
 
@@ -108,9 +140,15 @@ impl ModelConfig {
         })
     }
 
+    /// Values per sample of the vector input: the LiDAR rays, then the previous action one-hot
+    /// when [`ModelConfig::previous_action`] is set.
+    pub fn vector_inputs(&self) -> usize {
+        self.lidar_rays + if self.previous_action { self.actions } else { 0 }
+    }
+
     /// Width of the LiDAR features that join the concatenation.
     pub fn lidar_features(&self) -> usize {
-        self.lidar_widths.last().copied().unwrap_or(self.lidar_rays)
+        self.lidar_widths.last().copied().unwrap_or(self.vector_inputs())
     }
 
     /// Checks that the config describes a network; the error names the first problem.
@@ -167,7 +205,7 @@ impl ModelConfig {
                 g.out_c,
             );
         }
-        let mut width = self.lidar_rays;
+        let mut width = self.vector_inputs();
         for (i, &w) in self.lidar_widths.iter().enumerate() {
             push("lidar", i, vec![width, w], (width, w), w);
             width = w;

@@ -20,7 +20,7 @@ use cavenav_core::{
 };
 
 use crate::input::argmax;
-use crate::{ImageData, InputBatch, PolicyError, PolicyNet};
+use crate::{ImageData, InputBatch, PolicyError, PolicyNet, push_previous_action};
 
 /// Number of past actions the oscillation nudge looks at.
 pub const NUDGE_WINDOW: usize = 4;
@@ -78,7 +78,7 @@ impl PolicyModel {
     pub fn probabilities(&self, batch: &InputBatch<'_>) -> Result<Vec<f32>, PolicyError> {
         let c = self.net.config();
         let image_len = c.image_height * c.image_width * c.image_channels;
-        if batch.lidar.len() != c.lidar_rays || batch.images.len() != image_len {
+        if batch.lidar.len() != c.vector_inputs() || batch.images.len() != image_len {
             // Not one sample: several, or a malformed batch that `predict` reports as such.
             return Ok(self.net.predict(batch)?.as_slice().to_vec());
         }
@@ -301,7 +301,7 @@ pub fn decide_policy(
         scratch.lidar.clear();
         scratch.batch.clear();
         for &(slot, entity) in chunk {
-            let Ok((_, _, _, lidar, camera, _)) = agents.get(entity) else {
+            let Ok((_, _, _, lidar, camera, previous)) = agents.get(entity) else {
                 continue;
             };
             if camera.pixels.len() != image_len || lidar.ranges.len() != rays {
@@ -326,6 +326,10 @@ pub fn decide_policy(
             scratch
                 .lidar
                 .extend(lidar.ranges.iter().map(|r| r / divisor));
+            if config.previous_action {
+                // The Action component still holds last tick's action: this system writes it.
+                push_previous_action(&mut scratch.lidar, usize::from(previous.label()), config.actions);
+            }
             scratch.batch.push(entity);
         }
         if scratch.batch.is_empty() {

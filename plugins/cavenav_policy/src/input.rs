@@ -30,8 +30,16 @@ impl ImageData<'_> {
 pub struct InputBatch<'a> {
     /// `[batch, height, width, channels]`.
     pub images: ImageData<'a>,
-    /// `[batch, rays]`, already normalised (ranges / [`crate::InputNormalization::lidar_divisor`]).
+    /// `[batch, rays]`, already normalised (ranges / [`crate::InputNormalization::lidar_divisor`]);
+    /// with [`crate::ModelConfig::previous_action`], `[batch, rays + actions]`: each scan followed
+    /// by the one-hot of the action applied at the previous tick (see [`push_previous_action`]).
     pub lidar: &'a [f32],
+}
+
+/// Appends the one-hot encoding of action label `previous` (`actions` values) to a vector
+/// input row, for a [`crate::ModelConfig::previous_action`] network.
+pub fn push_previous_action(row: &mut Vec<f32>, previous: usize, actions: usize) {
+    row.extend((0..actions).map(|a| if a == previous { 1.0 } else { 0.0 }));
 }
 
 /// Action probabilities of a batch, `[batch, actions]` row-major.

@@ -23,7 +23,7 @@ pub use driver::{
     PolicyScratch, alternates_turns, check_fits, decide_policy,
 };
 pub use error::PolicyError;
-pub use input::{ImageData, InputBatch, Predictions};
+pub use input::{ImageData, InputBatch, Predictions, push_previous_action};
 pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
 pub use param::Param;
 pub use train::{StepStats, TrainConfig};

@@ -181,7 +181,7 @@ impl PolicyNet {
         batch: &InputBatch<'_>,
     ) -> Result<(ImageTensor, LidarTensor), PolicyError> {
         let c = &self.config;
-        let rays = c.lidar_rays;
+        let rays = c.vector_inputs();
         let n = batch.lidar.len() / rays;
         if n == 0 || !batch.lidar.len().is_multiple_of(rays) {
             return Err(PolicyError::Input {
@@ -239,10 +239,10 @@ impl PolicyNet {
                 found: format!("[{n}, {h}, {w}, {ch}]"),
             });
         }
-        if *lidar.shape() != (n, c.lidar_rays) {
+        if *lidar.shape() != (n, c.vector_inputs()) {
             return Err(PolicyError::Input {
                 what: "LiDAR tensor",
-                expected: format!("[{n}, {}]", c.lidar_rays),
+                expected: format!("[{n}, {}]", c.vector_inputs()),
                 found: format!("{:?}", lidar.shape()),
             });
         }

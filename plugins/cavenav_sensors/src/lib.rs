@@ -11,12 +11,16 @@ pub use camera::{
 };
 pub use error::SensorError;
 pub use lidar::{scan_lidar, LidarScanner, MAX_LIDAR_RAYS};
-pub use plugin::{cast_lidar_rays, prepare_sensor_tables, render_cameras, SensorBackend, SensorTables, SensorsPlugin};
+pub use plugin::{
+    cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers, SensorReadback,
+    SensorTables, SensorsPlugin,
+};
 pub use ray::{cast_ray, cast_ray_dir, direction_deg, Face, Hit, RayHit};
 
 /// The usual imports for using the sensors.
 pub mod prelude {
     pub use crate::{
-        cast_ray, render_camera, scan_lidar, CameraRenderer, LidarScanner, SensorBackend, SensorError, SensorsPlugin,
+        cast_ray, render_camera, scan_lidar, CameraRenderer, LidarScanner, SensorBackend, SensorConsumers, SensorError,
+        SensorReadback, SensorsPlugin,
     };
 }

@@ -4,8 +4,8 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Camera, CameraSettings, CaveMap, CorePlugin, Episode, EpisodeStatus, InEnv, Lidar, LidarSettings, Pose,
-    Preset, SimTick, TickSystems,
+    Camera, CameraSettings, CaveMap, CorePlugin, Driver, Episode, EpisodeStatus, InEnv, Lidar,
+    LidarSettings, ObservationFeatures, Pose, Preset, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 
@@ -17,18 +17,148 @@ use crate::lidar::LidarScanner;
 /// tasks would cost more in scheduling than they gain.
 const MIN_AGENTS_PER_TASK: usize = 8;
 
-/// Which implementation renders the sensors. [`cast_lidar_rays`] and [`render_cameras`] run only
-/// under [`SensorBackend::Cpu`].
+/// Which implementation renders the sensors this run.
 ///
-/// A GPU backend (wgpu compute, every agent in one dispatch) comes later as another variant with
-/// its own systems; it can check itself against the pure CPU functions
-/// ([`LidarScanner::scan`], [`CameraRenderer::render`]).
+/// [`cast_lidar_rays`] and [`render_cameras`] run only under [`SensorBackend::Cpu`] (their run
+/// condition is [`senses_on_cpu`]); a GPU plugin (`cavenav_gpu`) inserts
+/// [`SensorBackend::Gpu`] when its device opens and sets it back to `Cpu`, for the rest of the
+/// run, if the device fails. The readings are the same either way.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum SensorBackend {
     /// The exact CPU ray caster, parallel over agents with rayon.
     #[default]
     Cpu,
+    /// Another plugin's systems (wgpu compute in `cavenav_gpu`) fill [`Lidar`] and [`Camera`];
+    /// the CPU systems skip themselves.
+    Gpu,
+}
+
+/// Run condition of the CPU sensor systems: true under [`SensorBackend::Cpu`], and when the
+/// resource is missing (the CPU is the default).
+pub fn senses_on_cpu(backend: Option<Res<SensorBackend>>) -> bool {
+    backend.is_none_or(|b| *b == SensorBackend::Cpu)
+}
+
+/// Which of an agent's sensors someone reads after [`TickSystems::Sense`]: a consumer (a
+/// driver, the recorder, a frame dump) declares it on the agents it reads, so that a backend
+/// that computes the readings elsewhere (the GPU) copies back only these. The CPU backend
+/// writes every sensor of every running agent regardless.
+///
+/// An agent's readback is the union of this component (when present), its [`Driver`]'s entry
+/// in [`SensorConsumers`], [`SensorConsumers::every_agent`] and what the App's
+/// [`ObservationFeatures`] read (see [`SensorConsumers::readback`]).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct SensorReadback {
+    /// The [`Lidar`] is read.
+    pub lidar: bool,
+    /// The [`Camera`] is read.
+    pub camera: bool,
+}
+
+impl SensorReadback {
+    /// Nothing is read.
+    pub const NONE: Self = Self { lidar: false, camera: false };
+    /// Only the LiDAR.
+    pub const LIDAR: Self = Self { lidar: true, camera: false };
+    /// Only the camera.
+    pub const CAMERA: Self = Self { lidar: false, camera: true };
+    /// Both sensors.
+    pub const BOTH: Self = Self { lidar: true, camera: true };
+
+    /// True when some sensor is read.
+    pub fn any(self) -> bool {
+        self.lidar || self.camera
+    }
+
+    /// What the observation features read: the built-in `camera` and `lidar` features read
+    /// those components; a feature of another name may read either (its extractor is opaque),
+    /// so it counts as both.
+    pub fn of_features(features: &ObservationFeatures) -> Self {
+        features.specs().fold(Self::NONE, |read, spec| {
+            read | match spec.name.as_str() {
+                "camera" => Self::CAMERA,
+                "lidar" => Self::LIDAR,
+                _ => Self::BOTH,
+            }
+        })
+    }
+}
+
+impl std::ops::BitOr for SensorReadback {
+    type Output = Self;
+
+    fn bitor(self, other: Self) -> Self {
+        Self { lidar: self.lidar || other.lidar, camera: self.camera || other.camera }
+    }
+}
+
+/// Who reads the sensors, declared at build time by plugins (or the App) that read
+/// [`Lidar`] / [`Camera`] without a [`SensorReadback`] component on each agent.
+///
+/// Defaults: the expert and the policy read both sensors of the agents they drive (the expert
+/// follows walls on the LiDAR and looks for the goal in the camera; the policy sees both),
+/// teleop too (a person watches the camera), the oracle neither (it plans on the map); an agent
+/// with an [`ExpertLabel`](cavenav_core::ExpertLabel) is read by whoever labels it (both).
+#[derive(Resource, Clone, Debug, PartialEq, Eq)]
+pub struct SensorConsumers {
+    /// Read for every running agent whatever drives it: set by a consumer that reads all
+    /// agents, e.g. a frame dump or a viewer.
+    pub every_agent: SensorReadback,
+    /// Read by the [`Driver::Expert`] of its agents.
+    pub expert: SensorReadback,
+    /// Read by the [`Driver::Oracle`] of its agents.
+    pub oracle: SensorReadback,
+    /// Read by the [`Driver::Policy`] of its agents.
+    pub policy: SensorReadback,
+    /// Read by the [`Driver::Teleop`] of its agents.
+    pub teleop: SensorReadback,
+    /// Read of agents with an [`ExpertLabel`](cavenav_core::ExpertLabel) (the labeller runs the expert on them).
+    pub labelled: SensorReadback,
+}
+
+impl Default for SensorConsumers {
+    fn default() -> Self {
+        use SensorReadback as R;
+        Self { every_agent: R::NONE, expert: R::BOTH, oracle: R::NONE, policy: R::BOTH, teleop: R::BOTH, labelled: R::BOTH }
+    }
+}
+
+impl SensorConsumers {
+    /// Every sensor of every agent is read (what the CPU backend computes anyway).
+    pub fn everything() -> Self {
+        Self { every_agent: SensorReadback::BOTH, ..Self::default() }
+    }
+
+    /// What `driver` reads of the agents it drives.
+    pub fn driver(&self, driver: Driver) -> SensorReadback {
+        match driver {
+            Driver::Expert => self.expert,
+            Driver::Oracle => self.oracle,
+            Driver::Policy => self.policy,
+            Driver::Teleop => self.teleop,
+        }
+    }
+
+    /// What is read of every running agent: [`Self::every_agent`] and, when the App records
+    /// or extracts [`ObservationFeatures`] (the recorder may record any agent), what they read.
+    pub fn every_running_agent(&self, features: Option<&ObservationFeatures>) -> SensorReadback {
+        self.every_agent | features.map_or(SensorReadback::NONE, SensorReadback::of_features)
+    }
+
+    /// One agent's readback: `everyone` (from [`Self::every_running_agent`]), its driver's
+    /// entry, [`Self::labelled`] if it carries an [`ExpertLabel`](cavenav_core::ExpertLabel), and its own declaration.
+    pub fn readback(
+        &self,
+        everyone: SensorReadback,
+        driver: Option<Driver>,
+        labelled: bool,
+        declared: Option<SensorReadback>,
+    ) -> SensorReadback {
+        let by_driver = driver.map_or(SensorReadback::NONE, |d| self.driver(d));
+        let by_label = if labelled { self.labelled } else { SensorReadback::NONE };
+        everyone | by_driver | by_label | declared.unwrap_or_default()
+    }
 }
 
 /// The sensors' tables built from the [`Preset`]'s `lidar` and `camera` settings, rebuilt by
@@ -71,14 +201,16 @@ fn build_logged<S, T>(settings: &S, build: fn(&S) -> Result<T, SensorError>, wha
 
 /// Adds the CPU LiDAR and camera (adding [`CorePlugin`] first if it is not there yet).
 ///
-/// Resources: [`SensorBackend`] (`Cpu` unless already present) and [`SensorTables`] (from the
-/// [`Preset`]).
+/// Resources: [`SensorBackend`] (`Cpu` unless already present), [`SensorConsumers`] (the
+/// defaults unless already present) and [`SensorTables`] (from the [`Preset`]).
 ///
 /// Systems, all in [`SimTick`] inside [`TickSystems::Sense`], in this order:
 /// - [`prepare_sensor_tables`]: rebuilds [`SensorTables`] when the preset's sensor settings
 ///   changed;
-/// - [`cast_lidar_rays`] and [`render_cameras`]: fill the [`Lidar`] and [`Camera`] of every agent
-///   whose environment's episode is running.
+/// - [`cast_lidar_rays`] and [`render_cameras`], only under [`SensorBackend::Cpu`]
+///   ([`senses_on_cpu`]): fill the [`Lidar`] and [`Camera`] of every agent whose environment's
+///   episode is running, consumed or not ([`SensorReadback`] / [`SensorConsumers`] matter only
+///   to backends that copy readings back from elsewhere).
 ///
 /// Third-party sensors add their own systems to [`TickSystems::Sense`]; to read these sensors'
 /// output, order after [`render_cameras`] and [`cast_lidar_rays`].
@@ -90,11 +222,17 @@ impl Plugin for SensorsPlugin {
             app.add_plugins(CorePlugin);
         }
         app.init_resource::<SensorBackend>();
+        app.init_resource::<SensorConsumers>();
         let preset = app.world().get_resource::<Preset>().cloned().unwrap_or_default();
         app.insert_resource(SensorTables::from_preset(&preset));
         app.add_systems(
             SimTick,
-            (prepare_sensor_tables, (cast_lidar_rays, render_cameras)).chain().in_set(TickSystems::Sense),
+            (
+                prepare_sensor_tables,
+                (cast_lidar_rays.run_if(senses_on_cpu), render_cameras.run_if(senses_on_cpu)),
+            )
+                .chain()
+                .in_set(TickSystems::Sense),
         );
     }
 }
@@ -119,16 +257,13 @@ fn running_map<'a>(envs: &'a Query<(&CaveMap, &Episode)>, env: &InEnv) -> Option
     (episode.status == EpisodeStatus::Running).then_some(map)
 }
 
-/// Scans the [`Lidar`] of every agent whose environment's episode is running, in parallel.
+/// Scans the [`Lidar`] of every agent whose environment's episode is running, in parallel
+/// (scheduled under [`SensorBackend::Cpu`] only).
 pub fn cast_lidar_rays(
-    backend: Res<SensorBackend>,
     tables: Res<SensorTables>,
     envs: Query<(&CaveMap, &Episode)>,
     mut agents: Query<(&InEnv, &Pose, &mut Lidar)>,
 ) {
-    match *backend {
-        SensorBackend::Cpu => {}
-    }
     let Ok(scanner) = tables.lidar() else { return };
     let mut work: Vec<_> = agents
         .iter_mut()
@@ -139,16 +274,13 @@ pub fn cast_lidar_rays(
         .for_each(|(map, pose, lidar)| scanner.scan(map, pose, lidar));
 }
 
-/// Renders the [`Camera`] of every agent whose environment's episode is running, in parallel.
+/// Renders the [`Camera`] of every agent whose environment's episode is running, in parallel
+/// (scheduled under [`SensorBackend::Cpu`] only).
 pub fn render_cameras(
-    backend: Res<SensorBackend>,
     tables: Res<SensorTables>,
     envs: Query<(&CaveMap, &Episode)>,
     mut agents: Query<(&InEnv, &Pose, &mut Camera)>,
 ) {
-    match *backend {
-        SensorBackend::Cpu => {}
-    }
     let Ok(renderer) = tables.camera() else { return };
     let mut work: Vec<_> = agents
         .iter_mut()
@@ -295,5 +427,49 @@ mod tests {
         assert_eq!(one.len(), 300);
         assert!(one.iter().all(|(_, l, c)| l.ranges.len() == 20 && c.pixels.len() == 64 * 64 * 3));
         assert_eq!(one, run(4));
+    }
+
+    #[test]
+    fn the_cpu_systems_skip_themselves_under_another_backend() {
+        let mut app = test_app();
+        let env = spawn_env(&mut app, 0, EpisodeStatus::Running);
+        let agent = spawn_agent(&mut app, env, pose(5));
+        // Tick 1: another backend senses; the CPU systems leave the readings alone.
+        app.insert_resource(SensorBackend::Gpu);
+        tick(&mut app);
+        assert_eq!(app.world().get::<Lidar>(agent), Some(&Lidar::default()));
+        assert_eq!(app.world().get::<Camera>(agent), Some(&Camera::default()));
+        // Tick 2: back on the CPU (as after a lost device), the agent is sensed.
+        app.insert_resource(SensorBackend::Cpu);
+        tick(&mut app);
+        assert_eq!(app.world().get::<Lidar>(agent).unwrap().ranges.len(), 20);
+        assert!(senses_on_cpu(None::<Res<SensorBackend>>), "no resource means the CPU");
+    }
+
+    #[test]
+    fn readback_is_the_union_of_every_declaration() {
+        use SensorReadback as R;
+        let consumers = SensorConsumers::default();
+        // Drivers: the expert and the policy read both, the oracle nothing.
+        assert_eq!(consumers.readback(R::NONE, Some(Driver::Expert), false, None), R::BOTH);
+        assert_eq!(consumers.readback(R::NONE, Some(Driver::Oracle), false, None), R::NONE);
+        assert_eq!(consumers.readback(R::NONE, None, false, None), R::NONE, "no driver, no consumer");
+        // A labelled agent, an agent's own declaration, and everyone's share add up.
+        assert_eq!(consumers.readback(R::NONE, Some(Driver::Oracle), true, None), R::BOTH);
+        assert_eq!(consumers.readback(R::LIDAR, Some(Driver::Oracle), false, Some(R::CAMERA)), R::BOTH);
+        assert_eq!(consumers.readback(R::NONE, None, false, Some(R::CAMERA)), R::CAMERA);
+        let all = SensorConsumers::everything();
+        assert_eq!(all.readback(all.every_running_agent(None), None, false, None), R::BOTH);
+        // Recorded features: the built-ins read their own sensor, an unknown one both.
+        let preset = Preset::paper();
+        let builtin = ObservationFeatures::builtin(&preset);
+        assert_eq!(consumers.every_running_agent(Some(&builtin)), R::BOTH);
+        assert_eq!(consumers.every_running_agent(None), R::NONE);
+        let mut custom = ObservationFeatures::empty();
+        let spec = cavenav_core::FeatureSpec::new("goal_distance", vec![1], cavenav_core::Dtype::F32, cavenav_core::FeatureKind::Vector, 1.0);
+        custom.register(spec, |_| None).unwrap();
+        assert_eq!(R::of_features(&custom), R::BOTH);
+        assert_eq!(R::of_features(&ObservationFeatures::empty()), R::NONE);
+        assert!(!R::NONE.any() && R::LIDAR.any());
     }
 }
