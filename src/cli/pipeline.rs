@@ -1,6 +1,8 @@
 //! `cavenav pipeline`: the paper's whole method, headless, then DAgger, then the comparison.
 //!
-//! 1. The scripted expert demonstrates (`cavenav collect`) on the demonstration suites.
+//! 1. The scripted expert demonstrates (`cavenav collect --noise`) on the demonstration suites:
+//!    now and then a burst of random actions pushes the agent off course, and the expert's labels
+//!    show the way back.
 //! 2. Behaviour cloning (`cavenav train`) on those demonstrations: `bc.safetensors`.
 //! 3. DAgger rounds: the current policy drives, the expert labels every state it visits
 //!    (`cavenav collect --driver policy`), the labelled states join the data, and the policy is
@@ -23,7 +25,8 @@ use super::collect::{CollectArgs, DEFAULT_COLLECT_SEED, DemoDriver};
 use super::eval::{EvalArgs, evaluate};
 use super::train::TrainArgs;
 use super::DriverArg;
-use crate::report::{EvalReport, comparison_markdown, write_atomic};
+use crate::report::{EvalReport, SuiteReport, comparison_markdown, write_atomic};
+use cavenav_core::{EpisodeEnded, Outcome};
 
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 1;
@@ -34,12 +37,10 @@ pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
     #[arg(long, default_value = "runs/pipeline", value_name = "DIR")]
     pub out: PathBuf,
-    /// Suites the expert demonstrates on and DAgger rolls out on (never the test maps).
-    #[arg(long, default_value = "random,caves")]
-    pub train_suites: String,
-    /// Expert demonstration episodes per training suite.
-    #[arg(long, default_value_t = 100)]
-    pub demo_episodes: u64,
+    /// Expert demonstrations: `suite=episodes`, comma-separated (never the evaluation's test
+    /// maps; caves episodes are about 3x longer than winding ones).
+    #[arg(long, default_value = "random=150,caves=40", value_name = "SUITE=N,...")]
+    pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
     #[arg(long, default_value_t = 0.2, value_name = "RATE")]
     pub noise: f32,
@@ -59,9 +60,9 @@ pub struct PipelineArgs {
     /// DAgger rounds after behaviour cloning (0: none; `dagger.safetensors` is then the BC net).
     #[arg(long, default_value_t = 3)]
     pub dagger_rounds: u32,
-    /// Policy rollout episodes per training suite in each DAgger round.
-    #[arg(long, default_value_t = 40)]
-    pub dagger_episodes: u64,
+    /// Policy rollouts of each DAgger round: `suite=episodes`, comma-separated.
+    #[arg(long, default_value = "random=40,caves=10", value_name = "SUITE=N,...")]
+    pub rollouts: String,
     /// Fine-tuning epochs over all data after each DAgger round.
     #[arg(long, default_value_t = 1)]
     pub dagger_epochs: usize,
@@ -124,8 +125,9 @@ struct NamedReport<'a> {
 
 /// Runs `cavenav pipeline`.
 pub fn run(args: PipelineArgs) -> Result<()> {
-    ensure!(args.demo_episodes >= 1, "--demo-episodes must be at least 1");
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
+    let demos = parse_counts("--demos", &args.demos)?;
+    let rollouts = parse_counts("--rollouts", &args.rollouts)?;
     let started = Instant::now();
     prepare_out(&args.out)?;
     let layout = Layout::new(&args.out);
@@ -139,11 +141,10 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         );
     };
 
-    header(format!(
-        "expert demonstrations: {} episodes of each of {}",
-        args.demo_episodes, args.train_suites
-    ));
-    super::collect::run(collect_args(&args, DemoDriver::Expert, None, args.demo_episodes, DEFAULT_COLLECT_SEED, &layout.demos))?;
+    header(format!("expert demonstrations ({}), noise {}", args.demos, args.noise));
+    for (suite, episodes) in &demos {
+        super::collect::run(collect_args(&args, suite, *episodes, DemoDriver::Expert, None, DEFAULT_COLLECT_SEED, &layout.demos))?;
+    }
 
     header(format!("behaviour cloning: `{}`, {} epochs", args.model_config, args.epochs));
     super::train::run(TrainArgs {
@@ -161,11 +162,13 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     let mut current = layout.bc.clone();
     for round in 1..=args.dagger_rounds {
         header(format!(
-            "DAgger round {round}/{}: {} policy episodes of each of {}, expert labels, {} epoch(s) over all data",
-            args.dagger_rounds, args.dagger_episodes, args.train_suites, args.dagger_epochs
+            "DAgger round {round}/{}: policy rollouts ({}) labelled by the expert, {} epoch(s) over all data",
+            args.dagger_rounds, args.rollouts, args.dagger_epochs
         ));
         let seed = DEFAULT_COLLECT_SEED + u64::from(round);
-        super::collect::run(collect_args(&args, DemoDriver::Policy, Some(&current), args.dagger_episodes, seed, &layout.dagger_data))?;
+        for (suite, episodes) in &rollouts {
+            super::collect::run(collect_args(&args, suite, *episodes, DemoDriver::Policy, Some(&current), seed, &layout.dagger_data))?;
+        }
         let next = layout.round(round);
         super::train::run(TrainArgs {
             data: vec![layout.demos.clone(), layout.dagger_data.clone()],
@@ -225,11 +228,41 @@ fn prepare_out(out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn collect_args(args: &PipelineArgs, driver: DemoDriver, model: Option<&Path>, episodes: u64, seed: u64, out: &Path) -> CollectArgs {
+/// Parses `suite=episodes,...`; every count at least 1, no suite twice.
+fn parse_counts(flag: &str, list: &str) -> Result<Vec<(String, u64)>> {
+    let mut out: Vec<(String, u64)> = Vec::new();
+    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (suite, count) = item
+            .split_once('=')
+            .with_context(|| format!("{flag}: `{item}` is not SUITE=EPISODES (e.g. random=100)"))?;
+        let count: u64 = count
+            .trim()
+            .parse()
+            .ok()
+            .filter(|&n| n >= 1)
+            .with_context(|| format!("{flag}: `{item}`: the episode count must be a whole number >= 1"))?;
+        let suite = suite.trim().to_string();
+        ensure!(!out.iter().any(|(s, _)| *s == suite), "{flag}: suite `{suite}` is listed twice");
+        out.push((suite, count));
+    }
+    ensure!(!out.is_empty(), "{flag} names no suite (e.g. random=100)");
+    Ok(out)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn collect_args(
+    args: &PipelineArgs,
+    suite: &str,
+    episodes: u64,
+    driver: DemoDriver,
+    model: Option<&Path>,
+    seed: u64,
+    out: &Path,
+) -> CollectArgs {
     CollectArgs {
         driver,
         model: model.map(Path::to_path_buf),
-        suite: args.train_suites.clone(),
+        suite: suite.to_string(),
         episodes,
         envs: args.envs,
         seed,
@@ -272,28 +305,140 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)]) ->
     let only: Vec<EvalReport> = reports.iter().map(|(_, r)| r.clone()).collect();
     let mut md = String::from("# cavenav pipeline: the paper's Table 2, with the expert, the oracle, BC and DAgger\n\n");
     md.push_str(&format!(
-        "Training: {} expert demonstration episodes per suite of `{}` (seed {}), model `{}`, {} BC epochs \
-         (batch {}, lr {}), {} DAgger rounds of {} policy episodes per suite ({} epoch(s) each). \
+        "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
+         {} BC epochs (batch {}, lr {}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) each). \
          Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).\n\n",
-        args.demo_episodes,
-        args.train_suites,
+        args.demos,
         DEFAULT_COLLECT_SEED,
+        args.noise,
         args.model_config,
         args.epochs,
         args.batch,
         args.lr,
         args.dagger_rounds,
-        args.dagger_episodes,
+        args.rollouts,
         args.dagger_epochs,
         args.episodes,
         args.seed,
     ));
     md.push_str(&comparison_markdown(&only));
+    md.push_str(&comparison_with_teachers(reports));
     md.push_str("\n## Details\n\n");
     for (name, _) in reports {
         md.push_str(&format!("- {name}: [report](eval/{name}/report.md), ![success](eval/{name}/success.svg)\n"));
     }
-    md.push_str("\nTraining curves: [BC](bc.svg), [DAgger (last round)](dagger-round");
-    md.push_str(&format!("{}.svg)\n", args.dagger_rounds.max(1)));
+    md.push_str("\nTraining curves: [BC](bc.svg)");
+    if args.dagger_rounds > 0 {
+        md.push_str(&format!(", [DAgger, last round](dagger-round{}.svg)", args.dagger_rounds));
+    }
+    md.push('\n');
     write_atomic(&args.out.join("report.md"), md.as_bytes())
+}
+
+/// The paper's Table 2 accuracy per test map (its policy, on its own three maps).
+const PAPER_ACCURACY: [(&str, f64); 3] = [("test1", 0.85), ("test2", 0.85), ("test3", 0.80)];
+
+/// Mean steps of `a` and of `b` over the episodes both ended at the goal (same episode index),
+/// and how many there were.
+fn paired_steps(a: &SuiteReport, b: &SuiteReport) -> Option<(f64, f64, usize)> {
+    let goal = |r: &EpisodeEnded| r.outcome == Outcome::Goal;
+    let pairs: Vec<(u32, u32)> = a
+        .results
+        .iter()
+        .filter(|r| goal(r))
+        .filter_map(|ra| b.results.iter().find(|rb| rb.episode == ra.episode && goal(rb)).map(|rb| (ra.steps, rb.steps)))
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let mean = |f: fn(&(u32, u32)) -> u32| pairs.iter().map(|p| f64::from(f(p))).sum::<f64>() / n;
+    Some((mean(|p| p.0), mean(|p| p.1), pairs.len()))
+}
+
+/// Per suite: the policies' success next to the paper's and the teachers', and their steps
+/// against the expert's on the episodes both solved.
+fn comparison_with_teachers<'a>(reports: &'a [(&'static str, EvalReport)]) -> String {
+    let find = |name: &str| reports.iter().find(|(n, _)| *n == name).map(|(_, r)| r);
+    let (Some(expert), Some(oracle)) = (find("expert"), find("oracle")) else {
+        return String::new();
+    };
+    let mut out = String::from(
+        "\n## Against the paper and the teachers\n\n\
+         Success rates; `x oracle` / `x expert` divide by the oracle's / expert's success rate on the same \
+         episodes; `steps x expert` is the mean steps of the episodes both the policy and the expert \
+         solved, divided by the expert's mean on those episodes.\n\n\
+         | Map | paper | expert | oracle | BC | BC steps x expert | DAgger | DAgger x oracle | DAgger x expert | DAgger steps x expert |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let pct = |v: f64| format!("{:.1}%", 100.0 * v);
+    for e in &expert.suites {
+        let name = e.summary.name.as_str();
+        let suite = |r: Option<&'a EvalReport>| r.and_then(|r| r.suites.iter().find(|s| s.summary.name == name));
+        let o = suite(Some(oracle));
+        let paper = PAPER_ACCURACY.iter().find(|(n, _)| *n == name).map_or("-".into(), |(_, a)| pct(*a));
+        let policy = |label: &str| -> (String, String) {
+            match suite(find(label)) {
+                Some(p) => (
+                    pct(p.summary.success_rate),
+                    paired_steps(p, e).map_or("-".into(), |(a, b, n)| format!("{:.2} ({n} eps)", a / b)),
+                ),
+                None => ("-".into(), "-".into()),
+            }
+        };
+        let ratio = |num: Option<&SuiteReport>, den: Option<&SuiteReport>| match (num, den) {
+            (Some(n), Some(d)) if d.summary.success_rate > 0.0 => format!("{:.3}", n.summary.success_rate / d.summary.success_rate),
+            _ => "-".into(),
+        };
+        let dagger = suite(find("dagger"));
+        let (bc_rate, bc_steps) = policy("bc");
+        let (dagger_rate, dagger_steps) = policy("dagger");
+        out.push_str(&format!(
+            "| {name} | {paper} | {} | {} | {bc_rate} | {bc_steps} | {dagger_rate} | {} | {} | {dagger_steps} |\n",
+            pct(e.summary.success_rate),
+            o.map_or("-".into(), |o| pct(o.summary.success_rate)),
+            ratio(dagger, o),
+            ratio(dagger, Some(e)),
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ended(episode: u64, outcome: Outcome, steps: u32) -> EpisodeEnded {
+        EpisodeEnded { env: None, episode, seed: episode, outcome, steps, distance: 0.0, oscillating: false }
+    }
+
+    #[test]
+    fn counts_parse_and_refuse_bad_lists() {
+        assert_eq!(
+            parse_counts("--demos", "random=150, caves=40").unwrap(),
+            vec![("random".to_string(), 150), ("caves".to_string(), 40)]
+        );
+        for bad in ["random", "random=0", "random=x", "random=1,random=2", ""] {
+            let err = parse_counts("--demos", bad).unwrap_err().to_string();
+            assert!(err.contains("--demos"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn steps_are_compared_on_episodes_both_solved() {
+        let policy = SuiteReport::new(
+            "test1",
+            100,
+            vec![ended(0, Outcome::Goal, 30), ended(1, Outcome::Goal, 50), ended(2, Outcome::Crash, 5)],
+        );
+        let expert = SuiteReport::new(
+            "test1",
+            100,
+            vec![ended(0, Outcome::Goal, 20), ended(1, Outcome::Timeout, 100), ended(2, Outcome::Goal, 10)],
+        );
+        // Only episode 0 was solved by both.
+        assert_eq!(paired_steps(&policy, &expert), Some((30.0, 20.0, 1)));
+        let none = SuiteReport::new("test1", 100, vec![ended(0, Outcome::Crash, 3)]);
+        assert_eq!(paired_steps(&none, &expert), None);
+    }
 }

@@ -1,0 +1,70 @@
+//! `cavenav pipeline` end to end at a tiny scale: every artefact is written, the report holds
+//! all four drivers, and the same flags give the same bytes.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const TINY_MODEL: &str = "name = \"tiny\"\nconv_filters = [2]\nconv_stride = 4\nlidar_widths = [8]\nhead_widths = [8]\nprevious_action = true\n";
+
+fn cavenav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_cavenav")).args(args).output().expect("the binary runs")
+}
+
+fn pipeline(out: &Path, model: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "pipeline", "--out", out.to_str().unwrap(), "--model-config", model.to_str().unwrap(),
+        "--demos", "test1=2", "--rollouts", "test1=1", "--dagger-rounds", "1", "--epochs", "1",
+        "--suites", "test1", "--episodes", "2", "--envs", "2",
+    ];
+    args.extend_from_slice(extra);
+    cavenav(&args)
+}
+
+#[test]
+fn the_pipeline_writes_every_artefact_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("tiny.toml");
+    std::fs::write(&model, TINY_MODEL).unwrap();
+    // The same command twice (checkpoints record their datasets' paths, so the same --out);
+    // the first run is moved aside.
+    let (out, a) = (dir.path().join("run"), dir.path().join("first"));
+    for round in 0..2 {
+        let run = pipeline(&out, &model, &[]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{err}");
+        assert!(err.contains("report in"), "says where the report is: {err}");
+        if round == 0 {
+            std::fs::rename(&out, &a).unwrap();
+        }
+    }
+    let b = out;
+    for file in ["bc.safetensors", "dagger.safetensors", "report.json", "report.md", "eval/dagger/report.md"] {
+        let (x, y) = (std::fs::read(a.join(file)).unwrap(), std::fs::read(b.join(file)).unwrap());
+        assert!(x == y, "{file} differs between two runs with the same flags");
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
+    let names: Vec<&str> = json["drivers"].as_array().unwrap().iter().map(|d| d["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["expert", "oracle", "bc", "dagger"]);
+    let md = std::fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(md.contains("| Driver | Map | Accuracy") && md.contains("DAgger x oracle"), "{md}");
+    // The DAgger data carry the expert's labels.
+    let info = std::fs::read_to_string(a.join("data/dagger/meta/info.json")).unwrap();
+    assert!(info.contains("expert_action"), "{info}");
+}
+
+#[test]
+fn bad_pipeline_flags_are_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("tiny.toml");
+    std::fs::write(&model, TINY_MODEL).unwrap();
+    let out = dir.path().join("run");
+    let run = pipeline(&out, &model, &["--demos", "random=0"]);
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("--demos") && !err.contains("panicked"), "{err}");
+    assert!(!out.join("data").exists(), "nothing was collected");
+    let file = dir.path().join("file");
+    std::fs::write(&file, "x").unwrap();
+    let run = pipeline(&file, &model, &[]);
+    assert!(String::from_utf8_lossy(&run.stderr).contains("is a file"));
+}
