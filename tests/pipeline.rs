@@ -14,7 +14,7 @@ fn pipeline(out: &Path, model: &Path, extra: &[&str]) -> Output {
     let mut args = vec![
         "pipeline", "--out", out.to_str().unwrap(), "--model-config", model.to_str().unwrap(),
         "--demos", "test1=2", "--rollouts", "test1=1", "--dagger-rounds", "1", "--epochs", "1",
-        "--suites", "test1", "--episodes", "2", "--envs", "2",
+        "--suites", "test1", "--episodes", "2", "--envs", "2", "--select-episodes", "2",
     ];
     args.extend_from_slice(extra);
     cavenav(&args)
@@ -47,6 +47,7 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
     assert_eq!(names, ["expert", "oracle", "bc", "dagger"]);
     let md = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(md.contains("| Driver | Map | Accuracy") && md.contains("DAgger x oracle"), "{md}");
+    assert!(md.contains("which round") && md.contains("(kept)"), "the round is chosen on validation episodes: {md}");
     // The DAgger data carry the expert's labels.
     let info = std::fs::read_to_string(a.join("data/dagger/meta/info.json")).unwrap();
     assert!(info.contains("expert_action"), "{info}");

@@ -28,6 +28,10 @@ use super::DriverArg;
 use crate::report::{EvalReport, SuiteReport, comparison_markdown, write_atomic};
 use cavenav_core::{EpisodeEnded, Outcome};
 
+/// Master seed of the validation episodes that pick the DAgger round (neither training nor
+/// evaluation uses it).
+pub const VALIDATION_SEED: u64 = 2000;
+
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 1;
 
@@ -64,8 +68,16 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "random=40,caves=10", value_name = "SUITE=N,...")]
     pub rollouts: String,
     /// Fine-tuning epochs over all data after each DAgger round.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 2)]
     pub dagger_epochs: usize,
+    /// SGD learning rate of DAgger's fine-tuning (smaller than BC's: each round starts from a
+    /// trained network, and a large step undoes what it knew).
+    #[arg(long, default_value_t = 0.01)]
+    pub dagger_lr: f32,
+    /// Validation episodes per rollout suite on which every DAgger round's network is scored;
+    /// the best one becomes `dagger.safetensors` (0: keep the last round).
+    #[arg(long, default_value_t = 100)]
+    pub select_episodes: u64,
     /// Evaluation suites.
     #[arg(long, default_value = "test1,test2,test3,random,caves")]
     pub suites: String,
@@ -113,6 +125,8 @@ impl Layout {
 struct PipelineReport<'a> {
     schema: u32,
     settings: &'a PipelineArgs,
+    /// How `dagger.safetensors` was chosen among the rounds.
+    selection: &'a Selection,
     /// In table order: expert, oracle, bc, dagger.
     drivers: Vec<NamedReport<'a>>,
 }
@@ -126,12 +140,21 @@ struct NamedReport<'a> {
 /// Runs `cavenav pipeline`.
 pub fn run(args: PipelineArgs) -> Result<()> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
+    for (flag, lr) in [("--lr", args.lr), ("--dagger-lr", args.dagger_lr)] {
+        ensure!(lr.is_finite() && lr > 0.0, "{flag} must be a positive number, not {lr}");
+    }
+    ensure!(
+        (0.0..=1.0).contains(&args.noise),
+        "--noise must be in [0, 1] (a share of windows), not {}",
+        args.noise
+    );
     let demos = parse_counts("--demos", &args.demos)?;
     let rollouts = parse_counts("--rollouts", &args.rollouts)?;
     let started = Instant::now();
     prepare_out(&args.out)?;
     let layout = Layout::new(&args.out);
-    let stages = 3 + args.dagger_rounds;
+    let selecting = args.dagger_rounds > 0 && args.select_episodes > 0;
+    let stages = 3 + args.dagger_rounds + u32::from(selecting);
     let mut stage = 0;
     let mut header = |what: String| {
         stage += 1;
@@ -176,15 +199,26 @@ pub fn run(args: PipelineArgs) -> Result<()> {
             init: Some(current.clone()),
             epochs: args.dagger_epochs,
             batch: args.batch,
-            lr: args.lr,
+            lr: args.dagger_lr,
             seed: args.seed + u64::from(round),
             val: 0.05,
             out: next.clone(),
         })?;
         current = next;
     }
-    std::fs::copy(&current, &layout.dagger)
-        .with_context(|| format!("cannot copy {} to {}", current.display(), layout.dagger.display()))?;
+    if selecting {
+        header(format!(
+            "DAgger: every round's network on {} validation episodes per rollout suite (seed {VALIDATION_SEED})",
+            args.select_episodes
+        ));
+    }
+    let selection = select_round(&args, &layout, &rollouts)?;
+    let chosen = match selection.chosen() {
+        None | Some(0) => layout.bc.clone(),
+        Some(round) => layout.round(round),
+    };
+    std::fs::copy(&chosen, &layout.dagger)
+        .with_context(|| format!("cannot copy {} to {}", chosen.display(), layout.dagger.display()))?;
 
     header(format!(
         "evaluation: expert, oracle, BC, DAgger on {}, {} episodes each (seed {})",
@@ -202,7 +236,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         report.write_dir(&layout.eval.join(name))?;
         reports.push((name, report));
     }
-    write_reports(&args, &reports)?;
+    write_reports(&args, &reports, &selection)?;
     let only: Vec<EvalReport> = reports.iter().map(|(_, r)| r.clone()).collect();
     println!("\n{}", comparison_markdown(&only));
     eprintln!(
@@ -226,6 +260,76 @@ fn prepare_out(out: &Path) -> Result<()> {
     std::fs::write(&probe, b"").with_context(|| format!("cannot write in --out {}", out.display()))?;
     let _ = std::fs::remove_file(probe);
     Ok(())
+}
+
+/// The success rate of every network of the DAgger sequence on validation episodes, and the
+/// one kept as `dagger.safetensors`: the best (the later on ties), as Ross et al. (2011) return
+/// the best policy of the sequence. Round 0 is the BC network, the sequence's first policy
+/// (DAgger's first iteration trains on the expert's data alone). A network's closed-loop
+/// success moves a lot from one fine-tuning to the next, more than its validation loss shows.
+#[derive(Clone, Debug, Serialize)]
+struct Selection {
+    /// Validation episodes per rollout suite, and their master seed.
+    episodes: u64,
+    seed: u64,
+    /// `(round, success rate over the rollout suites' validation episodes)`.
+    rounds: Vec<(u32, f64)>,
+}
+
+impl Selection {
+    /// The round kept; 0 (or none scored) is the BC network.
+    fn chosen(&self) -> Option<u32> {
+        self.rounds
+            .iter()
+            .fold(None::<(u32, f64)>, |best, &(round, rate)| match best {
+                Some((_, b)) if b > rate => best,
+                _ => Some((round, rate)),
+            })
+            .map(|(round, _)| round)
+    }
+
+    fn markdown(&self) -> String {
+        if self.rounds.is_empty() {
+            return String::new();
+        }
+        let mut md = format!(
+            "\n## DAgger: which round\n\nSuccess on {} validation episodes per rollout suite (seed {}); \
+             `dagger.safetensors` is the best round.\n\n| round | validation success |\n|---:|---:|\n",
+            self.episodes, self.seed
+        );
+        for (round, rate) in &self.rounds {
+            let bc = if *round == 0 { " (BC)" } else { "" };
+            let mark = if Some(*round) == self.chosen() { " (kept)" } else { "" };
+            md.push_str(&format!("| {round}{bc}{mark} | {:.1}% |\n", 100.0 * rate));
+        }
+        md
+    }
+}
+
+/// Scores every DAgger round's network on validation episodes of the rollout suites.
+fn select_round(args: &PipelineArgs, layout: &Layout, rollouts: &[(String, u64)]) -> Result<Selection> {
+    let mut selection = Selection { episodes: args.select_episodes, seed: VALIDATION_SEED, rounds: Vec::new() };
+    if args.dagger_rounds == 0 || args.select_episodes == 0 {
+        if args.dagger_rounds > 0 {
+            selection.rounds.push((args.dagger_rounds, f64::NAN));
+        }
+        return Ok(selection);
+    }
+    let suites: Vec<&str> = rollouts.iter().map(|(s, _)| s.as_str()).collect();
+    for round in 0..=args.dagger_rounds {
+        let model = if round == 0 { layout.bc.clone() } else { layout.round(round) };
+        let mut eval = eval_args(args, DriverArg::Policy, Some(&model));
+        eval.suite = suites.join(",");
+        eval.episodes = args.select_episodes;
+        eval.seed = VALIDATION_SEED;
+        let report = evaluate(&eval)?;
+        let goals: u64 = report.suites.iter().map(|s| s.summary.outcomes.goal).sum();
+        let total: u64 = report.suites.iter().map(|s| s.summary.episodes).sum();
+        let rate = goals as f64 / total.max(1) as f64;
+        eprintln!("round {round}{}: {:.1}% on validation episodes", if round == 0 { " (BC)" } else { "" }, 100.0 * rate);
+        selection.rounds.push((round, rate));
+    }
+    Ok(selection)
 }
 
 /// Parses `suite=episodes,...`; every count at least 1, no suite twice.
@@ -292,10 +396,11 @@ fn eval_args(args: &PipelineArgs, driver: DriverArg, model: Option<&Path>) -> Ev
 
 /// Writes `report.json` (every driver's report) and `report.md` (Table 2 side by side, then
 /// links to each driver's own report and the training curves).
-fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)]) -> Result<()> {
+fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)], selection: &Selection) -> Result<()> {
     let json = PipelineReport {
         schema: PIPELINE_SCHEMA,
         settings: args,
+        selection,
         drivers: reports.iter().map(|(name, report)| NamedReport { name, report }).collect(),
     };
     let mut text = serde_json::to_string_pretty(&json)?;
@@ -306,7 +411,7 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)]) ->
     let mut md = String::from("# cavenav pipeline: the paper's Table 2, with the expert, the oracle, BC and DAgger\n\n");
     md.push_str(&format!(
         "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
-         {} BC epochs (batch {}, lr {}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) each). \
+         {} BC epochs (batch {}, lr {}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) at lr {} each). \
          Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).\n\n",
         args.demos,
         DEFAULT_COLLECT_SEED,
@@ -318,11 +423,13 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)]) ->
         args.dagger_rounds,
         args.rollouts,
         args.dagger_epochs,
+        args.dagger_lr,
         args.episodes,
         args.seed,
     ));
     md.push_str(&comparison_markdown(&only));
     md.push_str(&comparison_with_teachers(reports));
+    md.push_str(&selection.markdown());
     md.push_str("\n## Details\n\n");
     for (name, _) in reports {
         md.push_str(&format!("- {name}: [report](eval/{name}/report.md), ![success](eval/{name}/success.svg)\n"));

@@ -1,13 +1,14 @@
 //! `cavenav render`: offscreen frame dumps of one episode.
 
 use anyhow::{bail, ensure, Context, Result};
+use bevy_ecs::change_detection::DetectChangesMut;
 use bevy_ecs::prelude::With;
-use cavenav_core::{Agent, Camera, CaveMap, InEnv, Lidar, Pose};
+use cavenav_core::{Agent, Camera, Pose, SensorOverlays};
 use clap::Args;
 use std::path::PathBuf;
 
 use super::DriverArg;
-use crate::draw::{camera_image, top_down, Overlay};
+use crate::draw::{agent_top_down, camera_image};
 use crate::sim::{EvalRun, RunSpec};
 use crate::{assets, suites};
 
@@ -87,6 +88,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
         // The dump reads every sensor of every agent, whoever drives it.
         app.world_mut().resource_mut::<cavenav_sensors::SensorConsumers>().every_agent =
             cavenav_sensors::SensorReadback::BOTH;
+        // Every sensor's overlay: the built-in ones unless a plugin registered others first.
+        SensorOverlays::init(app.world_mut());
     });
     let mut path = Vec::new();
     let mut frames = 0;
@@ -126,16 +129,29 @@ fn dump_frame(
     step: u32,
 ) -> Result<()> {
     let world = run.app_mut().world_mut();
-    let mut q = world.query_filtered::<(&Camera, &Lidar, &InEnv), With<Agent>>();
-    let (camera, lidar, in_env) = q.single(world).expect("render runs one agent");
-    let map = world.get::<CaveMap>(in_env.0).expect("every environment has a map");
+    let mut q = world.query_filtered::<(bevy_ecs::entity::Entity, &Camera), With<Agent>>();
+    let (agent, camera) = q.single(world).expect("render runs one agent");
     let cam_file = args.out.join(format!("camera_{step:05}.png"));
     camera_image(camera, args.scale)
         .save(&cam_file)
         .with_context(|| format!("cannot write {}", cam_file.display()))?;
     let top_file = args.out.join(format!("topdown_{step:05}.png"));
-    top_down(map, &Overlay { pose, lidar: Some(lidar), path }, preset, args.cell_px)
+    // The readings were sensed at `pose`, before the tick moved the agent: overlays read the
+    // agent's `Pose`, so it is set back to `pose` while drawing (without change detection:
+    // nothing happened to the simulation), then restored.
+    let moved = set_pose_quietly(world, agent, pose);
+    let view = agent_top_down(world, agent, path, preset, args.cell_px);
+    set_pose_quietly(world, agent, moved);
+    view.context("the agent has no map")?
         .save(&top_file)
         .with_context(|| format!("cannot write {}", top_file.display()))?;
     Ok(())
+}
+
+/// Sets `agent`'s pose without marking it changed; returns the pose it had.
+fn set_pose_quietly(world: &mut bevy_ecs::world::World, agent: bevy_ecs::entity::Entity, pose: Pose) -> Pose {
+    match world.get_mut::<Pose>(agent) {
+        Some(mut current) => std::mem::replace(current.bypass_change_detection(), pose),
+        None => pose,
+    }
 }

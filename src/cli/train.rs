@@ -1,7 +1,10 @@
 //! `cavenav train`: behaviour cloning of a dataset's (observation, action) pairs.
 //!
-//! The dataset's frames are held in memory as recorded (u8 images, LiDAR scaled once), split by
-//! episode into training and validation sets, and fed in seeded shuffled mini-batches to plain
+//! The model config's `inputs` (the paper's `camera` and `lidar` by default, or any feature a
+//! sensor plugin recorded) are matched with the dataset's features (`ModelConfig::resolve`),
+//! and each frame becomes the network's input through `cavenav_policy::InputLayout`, the same
+//! code the policy driver uses. The frames are held in memory that way (u8 images as recorded,
+//! vector features scaled once), split by episode into training and validation sets, and fed in seeded shuffled mini-batches to plain
 //! SGD. After every epoch the checkpoint, a JSON of the per-epoch metrics and an SVG loss curve
 //! are rewritten, so a run that stops (a non-finite loss, Ctrl-C) leaves its last good epoch.
 //!
@@ -19,10 +22,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use cavenav_core::{SeedStream, derive_seed};
-use cavenav_policy::{
-    ImageData, InputBatch, InputNormalization, ModelConfig, PolicyError, PolicyNet, TrainConfig, push_previous_action,
-};
+use cavenav_core::{Action, FeatureSpec, FeatureValue, SeedStream, derive_seed};
+use cavenav_policy::{InputBatch, InputLayout, InputRows, ModelConfig, PolicyError, PolicyNet, TrainConfig};
 use cavenav_recorder::Dataset;
 
 use super::progress;
@@ -95,38 +96,53 @@ pub fn run(args: TrainArgs) -> Result<()> {
         .transpose()?
         .map(|c| c.net);
     let config = match (&args.model_config, &init) {
-        (Some(arg), Some(net)) => {
-            let config = load_model_config(arg)?;
-            ensure!(
-                &config == net.config(),
-                "--model-config `{arg}` is not the config of --init (`{}`); leave --model-config out to keep it",
-                net.config().name
-            );
-            config
-        }
-        (Some(arg), None) => load_model_config(arg)?,
+        (Some(arg), _) => load_model_config(arg)?,
         (None, Some(net)) => net.config().clone(),
         (None, None) => ModelConfig::paper(),
     };
     let datasets = args.data.iter().map(|dir| open_dataset(dir)).collect::<Result<Vec<_>>>()?;
-    let mut normalization = None;
+    let mut resolved: Option<(ModelConfig, Vec<FeatureSpec>)> = None;
     for dataset in &datasets {
         ensure!(
             !dataset.is_empty(),
             "dataset {} has no episodes: record some with `cavenav collect`",
             dataset.dir().display()
         );
-        let n = check_dataset_fits(dataset, &config)?;
-        match normalization {
-            Some(first) if first != n => bail!(
-                "dataset {} scales its inputs as {n:?}, the first dataset as {first:?}: they cannot be mixed",
-                dataset.dir().display()
+        let these = check_dataset_fits(dataset, &config)?;
+        match &resolved {
+            Some(first) if *first != these => bail!(
+                "dataset {} declares the inputs {:?}, the first dataset {:?}: they cannot be mixed",
+                dataset.dir().display(),
+                these.1,
+                first.1
             ),
-            _ => normalization = Some(n),
+            _ => resolved = Some(these),
         }
     }
-    let normalization = normalization.context("no --data given")?;
-    let frames = Frames::load(&datasets, &config, normalization.lidar_divisor)?;
+    let (config, specs) = resolved.context("no --data given")?;
+    if let (Some(arg), Some(net)) = (&args.model_config, &init) {
+        ensure!(
+            &config == net.config(),
+            "--model-config `{arg}` is not the config of --init (`{}`); leave --model-config out to keep it",
+            net.config().name
+        );
+    }
+    let mut net = match init {
+        Some(net) => {
+            ensure!(
+                net.inputs().specs() == specs.as_slice(),
+                "--init reads its inputs as {:?} but the data declare {specs:?}",
+                net.inputs().specs()
+            );
+            net
+        }
+        None => {
+            let mut net = PolicyNet::init(&config, args.seed)?;
+            net.set_inputs(&specs)?;
+            net
+        }
+    };
+    let frames = Frames::load(&datasets, net.inputs())?;
     let split = Split::by_episode(&frames, args.val, args.seed);
     ensure!(!split.train.is_empty(), "no training frames in {}", data_list(&args.data));
     eprintln!(
@@ -141,18 +157,6 @@ pub fn run(args: TrainArgs) -> Result<()> {
         config.num_params()?,
     );
 
-    let mut net = match init {
-        Some(net) => {
-            ensure!(
-                *net.normalization() == normalization,
-                "--init scales its inputs as {:?} but the data as {normalization:?}",
-                net.normalization()
-            );
-            net
-        }
-        None => PolicyNet::init(&config, args.seed)?,
-    };
-    net.set_normalization(normalization)?;
     let mut trainer = Trainer {
         args: &args,
         frames: &frames,
@@ -253,76 +257,38 @@ fn open_dataset(dir: &Path) -> Result<Dataset> {
     Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))
 }
 
-/// Checks that the network reads the dataset's camera and LiDAR shapes; returns the input
-/// scaling the dataset declares.
-fn check_dataset_fits(dataset: &Dataset, config: &ModelConfig) -> Result<InputNormalization> {
-    let info = dataset.info();
-    let spec = |name: &str| {
-        info.observation_index(name)
-            .map(|i| &info.observations[i])
-            .with_context(|| format!("dataset {} has no `{name}` observation", dataset.dir().display()))
-    };
-    let (camera, lidar) = (spec("camera")?, spec("lidar")?);
-    let wants_image = [config.image_height, config.image_width, config.image_channels];
-    if camera.shape != wants_image {
-        bail!(
-            "model config `{}` reads {wants_image:?} images but dataset {} has camera {:?} images",
-            config.name,
-            dataset.dir().display(),
-            camera.shape
-        );
-    }
-    if lidar.shape != [config.lidar_rays] {
-        bail!(
-            "model config `{}` reads {} LiDAR rays but dataset {} has lidar {:?}",
-            config.name,
-            config.lidar_rays,
-            dataset.dir().display(),
-            lidar.shape
-        );
-    }
-    Ok(InputNormalization {
-        image_divisor: camera.normaliser,
-        lidar_divisor: lidar.normaliser,
-    })
+/// Matches the model config's inputs with the dataset's features (see
+/// `ModelConfig::resolve`); returns the config with their shapes and the inputs' specs.
+fn check_dataset_fits(dataset: &Dataset, config: &ModelConfig) -> Result<(ModelConfig, Vec<FeatureSpec>)> {
+    config
+        .resolve(&dataset.info().observations)
+        .with_context(|| format!("model config `{}` cannot read dataset {}", config.name, dataset.dir().display()))
 }
 
-/// Every readable frame of a dataset, in dataset order: images as recorded (u8), the vector
-/// input (LiDAR divided by the normaliser, then the previous applied action one-hot when the
-/// network reads it), labels, and the episode of each frame.
+/// Every readable frame of a dataset, in dataset order, as the network's inputs (see
+/// [`InputLayout`]: u8 images as recorded, vector features divided by their normalisers, then
+/// the previous applied action one-hot when the network reads it), labels, and the episode of
+/// each frame.
 struct Frames {
-    image_len: usize,
-    rays: usize,
-    images: Vec<u8>,
-    lidar: Vec<f32>,
+    rows: InputRows,
     labels: Vec<u8>,
     episode_of: Vec<u64>,
-    /// Episodes whose chunk could not be read.
+    /// Episodes whose chunk could not be read or held a non-finite value.
     skipped: usize,
 }
 
 impl Frames {
     /// Reads every episode. An episode whose chunk cannot be read (missing, truncated,
-    /// inconsistent) or holds a non-finite LiDAR range is skipped with a warning naming the
-    /// file; no usable frame at all is an error.
-    fn load(datasets: &[Dataset], config: &ModelConfig, lidar_divisor: f32) -> Result<Self> {
-        let image_len = config.image_height * config.image_width * config.image_channels;
-        let rays = config.vector_inputs();
-        let mut frames = Self {
-            image_len,
-            rays,
-            images: Vec::new(),
-            lidar: Vec::new(),
-            labels: Vec::new(),
-            episode_of: Vec::new(),
-            skipped: 0,
-        };
+    /// inconsistent) or holds a non-finite value is skipped with a warning naming the file; no
+    /// usable frame at all is an error.
+    fn load(datasets: &[Dataset], layout: &InputLayout) -> Result<Self> {
+        let mut frames = Self { rows: InputRows::new(layout), labels: Vec::new(), episode_of: Vec::new(), skipped: 0 };
         frames.reserve(datasets)?;
         let total: u64 = datasets.iter().map(Dataset::total_frames).sum();
         let bar = progress(total, "loading");
         for (d, dataset) in datasets.iter().enumerate() {
             // Episode keys are unique across datasets: the dataset's position in the high bits.
-            frames.load_one(dataset, (d as u64) << EPISODE_KEY_BITS, config, lidar_divisor, &bar)?;
+            frames.load_one(dataset, (d as u64) << EPISODE_KEY_BITS, layout, &bar)?;
         }
         bar.finish_and_clear();
         let episodes: usize = datasets.iter().map(Dataset::len).sum();
@@ -339,63 +305,51 @@ impl Frames {
     }
 
     /// Appends the frames of one dataset, whose episodes get the keys `key_base + index`.
-    fn load_one(
-        &mut self,
-        dataset: &Dataset,
-        key_base: u64,
-        config: &ModelConfig,
-        lidar_divisor: f32,
-        bar: &indicatif::ProgressBar,
-    ) -> Result<()> {
-        let frames = self;
-        // The episode being read and its first frame; an episode found bad is dropped whole.
-        let mut current = (u64::MAX, 0usize);
-        let mut bad_episode = None;
-        // The action applied at the previous frame: the reset value at an episode's start.
-        let mut previous = (u64::MAX, 0i64, cavenav_core::Action::default());
-        for sample in dataset.samples()? {
-            bar.inc(1);
-            let s = match sample {
-                Ok(s) => s,
+    fn load_one(&mut self, dataset: &Dataset, key_base: u64, layout: &InputLayout, bar: &indicatif::ProgressBar) -> Result<()> {
+        for (i, record) in dataset.episodes().iter().enumerate() {
+            let episode = match dataset.load_episode(i) {
+                Ok(episode) => episode,
                 Err(e) => {
-                    frames.skipped += 1;
+                    bar.inc(record.length);
+                    self.skipped += 1;
                     bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
                     continue;
                 }
             };
-            if bad_episode == Some(s.episode_index) {
-                continue;
+            bar.inc(episode.len() as u64);
+            let first = self.len();
+            let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
+            let mut previous = (i64::MIN, Action::default());
+            for t in 0..episode.len() {
+                let frame_index = episode.frame_index()[t];
+                values.clear();
+                values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
+                let problem = if values.len() != layout.specs().len() {
+                    Some("a feature of the model is missing".to_string())
+                } else {
+                    non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
+                };
+                if let Some(problem) = problem {
+                    self.truncate(first);
+                    self.skipped += 1;
+                    let chunk = dataset.dir().join(&record.chunk);
+                    bar.suspend(|| {
+                        eprintln!(
+                            "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
+                            record.episode_index,
+                            chunk.display(),
+                        );
+                    });
+                    break;
+                }
+                // The action applied at the previous frame: the reset value at an episode's start.
+                let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
+                layout.push(&mut self.rows, &values, before)?;
+                previous = (frame_index, episode.actions()[t]);
+                let target = episode.target(t).context("a frame without a label")?;
+                self.labels.push(target.label());
+                self.episode_of.push(key_base + record.episode_index);
             }
-            if current.0 != s.episode_index {
-                current = (s.episode_index, frames.len());
-            }
-            if let Some(ray) = s.lidar.iter().position(|v| !v.is_finite()) {
-                frames.truncate(current.1);
-                frames.skipped += 1;
-                bad_episode = Some(s.episode_index);
-                let chunk = dataset.dir().join(cavenav_recorder::chunk_name(s.episode_index));
-                bar.suspend(|| {
-                    eprintln!(
-                        "warning: skipping episode {} ({}): frame {} has LiDAR ray {ray} = {}",
-                        s.episode_index,
-                        chunk.display(),
-                        s.frame_index,
-                        s.lidar[ray]
-                    );
-                });
-                continue;
-            }
-            // Shapes were checked against the dataset's spec, and chunks against it on read.
-            frames.images.extend_from_slice(&s.camera);
-            frames.lidar.extend(s.lidar.iter().map(|r| r / lidar_divisor));
-            if config.previous_action {
-                let follows = previous.0 == s.episode_index && previous.1 + 1 == s.frame_index;
-                let before = if follows { previous.2 } else { cavenav_core::Action::default() };
-                push_previous_action(&mut frames.lidar, usize::from(before.label()), config.actions);
-            }
-            previous = (s.episode_index, s.frame_index, s.action);
-            frames.labels.push(s.target().label());
-            frames.episode_of.push(key_base + s.episode_index);
         }
         Ok(())
     }
@@ -404,12 +358,8 @@ impl Frames {
     fn reserve(&mut self, datasets: &[Dataset]) -> Result<()> {
         let total = datasets.iter().map(Dataset::total_frames).sum::<u64>();
         let total = usize::try_from(total).unwrap_or(usize::MAX);
-        let bytes = total.saturating_mul(self.image_len + 4 * self.rays + 9);
-        let reserved = self
-            .images
-            .try_reserve_exact(total.saturating_mul(self.image_len))
-            .is_ok()
-            && self.lidar.try_reserve_exact(total.saturating_mul(self.rays)).is_ok()
+        let bytes = total.saturating_mul(self.rows.sample_bytes() + 9);
+        let reserved = self.rows.try_reserve(total)
             && self.labels.try_reserve_exact(total).is_ok()
             && self.episode_of.try_reserve_exact(total).is_ok();
         ensure!(
@@ -426,8 +376,7 @@ impl Frames {
 
     /// Keeps the first `n` frames.
     fn truncate(&mut self, n: usize) {
-        self.images.truncate(n * self.image_len);
-        self.lidar.truncate(n * self.rays);
+        self.rows.truncate(n);
         self.labels.truncate(n);
         self.episode_of.truncate(n);
     }
@@ -440,6 +389,14 @@ impl Frames {
         episodes.dedup();
         episodes
     }
+}
+
+/// The first non-finite float among `values` (of the features `specs`): name, index, value.
+fn non_finite<'a>(specs: &'a [FeatureSpec], values: &[FeatureValue<'_>]) -> Option<(&'a str, usize, f32)> {
+    specs.iter().zip(values).find_map(|(spec, value)| match value {
+        FeatureValue::F32(v) => v.iter().position(|x| !x.is_finite()).map(|k| (spec.name.as_str(), k, v[k])),
+        FeatureValue::U8(_) => None,
+    })
 }
 
 /// Frame indices of the training and validation sets.
@@ -475,32 +432,31 @@ impl Split {
 }
 
 /// Reusable buffers of one mini-batch.
-#[derive(Default)]
 struct Batch {
-    images: Vec<u8>,
-    lidar: Vec<f32>,
+    rows: InputRows,
     labels: Vec<usize>,
 }
 
 impl Batch {
+    /// Empty buffers for the frames' layout.
+    fn for_frames(frames: &Frames) -> Self {
+        let mut rows = frames.rows.clone();
+        rows.clear();
+        Self { rows, labels: Vec::new() }
+    }
+
     fn fill(&mut self, frames: &Frames, indices: &[usize]) {
-        self.images.clear();
-        self.lidar.clear();
+        self.rows.clear();
         self.labels.clear();
         for &i in indices {
-            self.images
-                .extend_from_slice(&frames.images[i * frames.image_len..(i + 1) * frames.image_len]);
-            self.lidar
-                .extend_from_slice(&frames.lidar[i * frames.rays..(i + 1) * frames.rays]);
+            // Indices come from the split of these frames, so every one exists.
+            self.rows.push_sample_of(&frames.rows, i);
             self.labels.push(usize::from(frames.labels[i]));
         }
     }
 
     fn input(&self) -> InputBatch<'_> {
-        InputBatch {
-            images: ImageData::U8(&self.images),
-            lidar: &self.lidar,
-        }
+        self.rows.batch()
     }
 }
 
@@ -553,7 +509,7 @@ impl Trainer<'_> {
         let bar = progress(steps as u64, &format!("epoch {epoch}"));
         let started = Instant::now();
         let optimiser = TrainConfig { learning_rate: args.lr };
-        let (mut batch, mut loss_sum, mut correct, mut seen) = (Batch::default(), 0.0f64, 0usize, 0usize);
+        let (mut batch, mut loss_sum, mut correct, mut seen) = (Batch::for_frames(self.frames), 0.0f64, 0usize, 0usize);
         let mut window_sum = (0.0f64, 0usize);
         for (step, indices) in order.chunks(args.batch).enumerate() {
             batch.fill(self.frames, indices);
@@ -682,7 +638,7 @@ fn validate(net: &PolicyNet, frames: &Frames, indices: &[usize]) -> Result<Optio
     if indices.is_empty() {
         return Ok(None);
     }
-    let (mut batch, mut loss, mut correct) = (Batch::default(), 0.0f64, 0usize);
+    let (mut batch, mut loss, mut correct) = (Batch::for_frames(frames), 0.0f64, 0usize);
     for chunk in indices.chunks(EVAL_BATCH) {
         batch.fill(frames, chunk);
         let probs = net.predict(&batch.input()).context("validation")?;
@@ -764,20 +720,35 @@ fn plot_losses(path: &Path, curve: &[(f64, f64)], history: &[EpochMetrics]) -> R
 mod tests {
     use super::*;
 
-    fn frames(episodes: &[(u64, usize)]) -> Frames {
-        let mut f = Frames {
-            image_len: 2,
-            rays: 1,
-            images: vec![],
-            lidar: vec![],
-            labels: vec![],
-            episode_of: vec![],
-            skipped: 0,
+    use cavenav_core::{Dtype, FeatureKind};
+    use cavenav_policy::ImageData;
+
+    /// A 1 x 1 x 2 image and a 1-value vector per frame: image `[t, episode]`, vector `t`.
+    fn layout() -> InputLayout {
+        let config = ModelConfig {
+            image_height: 1,
+            image_width: 1,
+            image_channels: 2,
+            lidar_rays: 1,
+            conv_filters: vec![],
+            ..ModelConfig::paper()
         };
+        let specs = [
+            FeatureSpec::new("camera", vec![1, 1, 2], Dtype::U8, FeatureKind::Image, 255.0),
+            FeatureSpec::new("lidar", vec![1], Dtype::F32, FeatureKind::Vector, 1.0),
+        ];
+        InputLayout::new(&config, &specs).unwrap()
+    }
+
+    fn frames(episodes: &[(u64, usize)]) -> Frames {
+        let layout = layout();
+        let mut f = Frames { rows: InputRows::new(&layout), labels: vec![], episode_of: vec![], skipped: 0 };
         for &(episode, len) in episodes {
             for t in 0..len {
-                f.images.extend([t as u8, episode as u8]);
-                f.lidar.push(t as f32);
+                let (image, lidar) = ([t as u8, episode as u8], [t as f32]);
+                layout
+                    .push(&mut f.rows, &[FeatureValue::U8(&image), FeatureValue::F32(&lidar)], Action::Forward)
+                    .unwrap();
                 f.labels.push((t % 3) as u8);
                 f.episode_of.push(episode);
             }
@@ -843,13 +814,14 @@ mod tests {
     #[test]
     fn batches_gather_the_frames_asked_for() {
         let f = frames(&[(3, 2), (5, 2)]);
-        let mut b = Batch::default();
+        let mut b = Batch::for_frames(&f);
         b.fill(&f, &[3, 0]);
-        assert_eq!(b.images, [1, 5, 0, 3]);
-        assert_eq!(b.lidar, [1.0, 0.0]);
+        let input = b.input();
+        assert!(matches!(input.images, ImageData::U8(px) if px == [1, 5, 0, 3]), "{input:?}");
+        assert_eq!(input.lidar, [1.0, 0.0]);
         assert_eq!(b.labels, [1, 0]);
         b.fill(&f, &[1]);
-        assert_eq!((b.images.len(), b.labels.len()), (2, 1), "buffers are reset");
+        assert_eq!((b.input().images.len(), b.labels.len()), (2, 1), "buffers are reset");
     }
 
     #[test]

@@ -1,12 +1,12 @@
 //! One window frame, composed on the CPU: the first-person camera scaled up, the top-down map
 //! with the agent, its LiDAR rays and the goal, and the HUD (status, notices, controls).
 
-use cavenav_core::{Camera, Lidar, Preset};
+use cavenav_core::{draw_lidar_rays, Camera, Lidar, OverlayCanvas, Preset};
 use cavenav_teleop::hud::{status_lines, RgbaCanvas, GLYPH};
 use cavenav_teleop::{legend, RecordingState, TeleopSession};
 use image::RgbImage;
 
-use crate::draw::{camera_image, top_down, Overlay};
+use crate::draw::{camera_image, top_down_with, Overlay};
 
 const MARGIN: u32 = 12;
 const LINE: u32 = GLYPH + 4;
@@ -86,8 +86,11 @@ pub fn compose(session: &TeleopSession, layout: &FrameLayout) -> RgbaCanvas {
     if let Err(e) = cavenav_sensors::scan_lidar(view.map, &view.pose, &preset.lidar, &mut lidar) {
         tracing::error!("window: cannot scan the LiDAR: {e}");
     }
+    // The sensors' overlay hook: the built-in LiDAR's overlay (the session does not expose
+    // its agent entity, so plugin sensors' overlays cannot be drawn here yet).
+    let sensors = |canvas: &mut dyn OverlayCanvas| draw_lidar_rays(canvas, &view.pose, &lidar, &preset.lidar);
     let overlay = Overlay { pose: view.pose, lidar: Some(&lidar), path: &[] };
-    blit(&mut canvas, &top_down(view.map, &overlay, preset, layout.cell_px), layout.map_origin);
+    blit(&mut canvas, &top_down_with(view.map, &overlay, &sensors, preset, layout.cell_px), layout.map_origin);
     draw_hud(&mut canvas, session, layout);
     canvas
 }

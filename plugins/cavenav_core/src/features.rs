@@ -6,7 +6,8 @@
 //! [`FeatureValue`]. Sensors write their readings into components during
 //! [`crate::TickSystems::Sense`]; extractors only read those components.
 //!
-//! [`ObservationFeatures`] is the ordered list of an App's features; see it for adding one.
+//! [`ObservationFeatures`] is the ordered list of an App's features; see it for adding one,
+//! and [`crate::SensorAppExt`] for the whole sensor extension point (features and overlays).
 
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -227,7 +228,9 @@ impl ObservationFeatures {
         Self::default()
     }
 
-    /// The built-in features of `preset`: `camera`, then `lidar` (see [`builtin_features`]).
+    /// The built-in features of `preset`: `camera`, then `lidar` (see [`builtin_features`]):
+    /// a spec and an extractor each, like any sensor's. (They are not validated here: a preset
+    /// that fails its own validation still lists them, and consumers report the bad shape.)
     pub fn builtin(preset: &Preset) -> Self {
         Self { entries: builtin_features(preset).into() }
     }

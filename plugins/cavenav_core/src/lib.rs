@@ -11,6 +11,7 @@ mod map;
 mod messages;
 mod plugin;
 mod seeds;
+mod sensor;
 mod settings;
 
 pub use components::*;
@@ -19,12 +20,16 @@ pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};
 pub use seeds::{derive_seed, episode_rng, SeedStream};
+pub use sensor::{
+    builtin_overlays, draw_lidar_rays, OverlayCanvas, OverlayFn, SensorAppExt, SensorOverlays, LIDAR_RAY_RGB,
+};
 pub use settings::*;
 
 /// The usual imports for writing a cavenav plugin.
 pub mod prelude {
     pub use crate::{
         Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, Environment, Episode,
-        EpisodeEnded, Goal, InEnv, Lidar, Outcome, Pose, Preset, SimTick, TickSystems,
+        EpisodeEnded, FeatureKind, FeatureSpec, FeatureValue, Goal, InEnv, Lidar, ObservationFeatures,
+        OverlayCanvas, Outcome, Pose, Preset, SensorAppExt, SimTick, TickSystems, Dtype,
     };
 }

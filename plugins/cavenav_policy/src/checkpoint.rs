@@ -2,8 +2,11 @@
 //! whose metadata carries the architecture, the input normalisation and free-form provenance.
 //!
 //! Metadata keys: `format` (`cavenav-policy/1`), `config` (the [`ModelConfig`] as JSON),
-//! `normalization` (the [`InputNormalization`] as JSON) and `provenance.<key>` for each
-//! provenance entry. Python reads it with `safetensors.safe_open(path, "np")`.
+//! `inputs` (the specs of the observation features it reads, `cavenav_core::FeatureSpec`s as a
+//! JSON list, in the config's `inputs` order), `normalization` (the [`InputNormalization`] as
+//! JSON, what `inputs` implies for the image and `lidar`) and `provenance.<key>` for each
+//! provenance entry. Python reads it with `safetensors.safe_open(path, "np")`. Files written
+//! before `inputs` existed read the paper's camera and LiDAR with their `normalization`.
 //!
 //! The header is written here with sorted keys (the `safetensors` crate serialises metadata
 //! from a `HashMap`, whose order changes from run to run), so the same network always gives
@@ -25,6 +28,8 @@ use crate::param::Param;
 
 /// Value of the `format` metadata key.
 pub const CHECKPOINT_FORMAT: &str = "cavenav-policy/1";
+/// Metadata key of the input features' specs.
+const INPUTS_KEY: &str = "inputs";
 
 /// Why a checkpoint could not be written or read. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -172,6 +177,10 @@ fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u
         "normalization".to_string(),
         serde_json::to_string(net.normalization()).expect("normalisation serialises"),
     );
+    metadata.insert(
+        INPUTS_KEY.to_string(),
+        serde_json::to_string(net.inputs().specs()).expect("feature specs serialise"),
+    );
     for (k, v) in provenance {
         metadata.insert(format!("provenance.{k}"), v.clone());
     }
@@ -243,6 +252,10 @@ impl Checkpoint {
             }
             None => return Err(not_policy("no `normalization` metadata".into())),
         };
+        let inputs: Option<Vec<cavenav_core::FeatureSpec>> = meta
+            .get(INPUTS_KEY)
+            .map(|text| serde_json::from_str(text).map_err(|e| not_policy(format!("`{INPUTS_KEY}`: {e}"))))
+            .transpose()?;
         if let Some(expected) = expected {
             let differences = config_differences(&config, expected);
             if !differences.is_empty() {
@@ -291,7 +304,7 @@ impl Checkpoint {
                 .collect();
             params.push(Param::new(spec.name, spec.shape, values).map_err(invalid)?);
         }
-        let net = PolicyNet::from_params(&config, normalization, params).map_err(invalid)?;
+        let net = PolicyNet::from_params(&config, normalization, inputs.as_deref(), params).map_err(invalid)?;
         let provenance = meta
             .iter()
             .filter_map(|(k, v)| {
@@ -390,6 +403,43 @@ mod tests {
         assert_eq!(st.tensor("conv.0.weight").unwrap().shape(), &[3, 3, 3, 2]);
         let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
         assert_eq!(meta.metadata().as_ref().unwrap()["provenance.epochs"], "3");
+    }
+
+    #[test]
+    fn input_specs_round_trip_and_files_without_them_read_as_the_papers_sensors() {
+        use cavenav_core::{Dtype, FeatureKind, FeatureSpec};
+        let dir = tempfile::tempdir().unwrap();
+        let beacon = FeatureSpec::new("beacon", vec![4], Dtype::F32, FeatureKind::Vector, 1.0);
+        let mut specs: Vec<FeatureSpec> = PolicyNet::init(&tiny(), 1).unwrap().inputs().specs().to_vec();
+        specs.push(beacon);
+        let (config, specs) = tiny().with_inputs(&["camera", "lidar", "beacon"]).resolve(&specs).unwrap();
+        let mut net = PolicyNet::init(&config, 4).unwrap();
+        net.set_inputs(&specs).unwrap();
+        let path = dir.path().join("beacon.safetensors");
+        net.save(&path, &provenance()).unwrap();
+        let back = Checkpoint::load(&path).unwrap().net;
+        assert_eq!(back.inputs().specs(), specs.as_slice());
+        assert_eq!(back.config(), &config);
+        // A file written before `inputs` existed: the paper's camera and LiDAR, with the
+        // file's normalisation.
+        let old = PolicyNet::init(&tiny(), 4).unwrap();
+        let mut header = header_bytes(&old, &provenance());
+        let text = String::from_utf8(header.clone()).unwrap();
+        let key = format!(",\"{INPUTS_KEY}\":");
+        let start = text.find(&key).unwrap();
+        let end = start + text[start + 1..].find(",\"").unwrap() + 1;
+        header = format!("{}{}", &text[..start], &text[end..]).into_bytes();
+        header.resize(header.len().next_multiple_of(8), b' ');
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend(&header);
+        for p in old.params() {
+            bytes.extend(p.values().iter().flat_map(|v| v.to_le_bytes()));
+        }
+        let legacy = dir.path().join("legacy.safetensors");
+        fs::write(&legacy, bytes).unwrap();
+        let back = Checkpoint::load(&legacy).unwrap().net;
+        assert_eq!(back.inputs(), old.inputs());
+        assert_eq!(back.inputs().spec("lidar").unwrap().normaliser, 13.3);
     }
 
     #[test]

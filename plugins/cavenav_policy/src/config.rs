@@ -1,5 +1,8 @@
 //! The architecture of the fusion network as data: a serde config whose defaults are the paper.
 
+use std::collections::BTreeMap;
+
+use cavenav_core::{FeatureKind, FeatureSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::PolicyError;
@@ -10,19 +13,34 @@ use crate::conv::{Activation, Conv2dSpec, ConvGeometry, Padding};
 /// Dense 64 -> Dense 64 (ReLU); concatenate -> Dense 128, 64, 32, 16 (ReLU) -> Dense 3 (logits;
 /// softmax in [`crate::PolicyNet::predict`]). 8,415,803 parameters.
 ///
+/// **Inputs.** [`ModelConfig::inputs`] names the observation features the network reads (the
+/// names of `cavenav_core::ObservationFeatures`): exactly one image feature, which the
+/// convolutions read, and any number of vector features, concatenated in `inputs` order into
+/// the vector branch (followed by the previous action when [`ModelConfig::previous_action`] is
+/// set). The built-in `camera` takes its shape from `image_*` and `lidar` from `lidar_rays`;
+/// any other feature's shape is in [`ModelConfig::input_shapes`], which
+/// [`ModelConfig::resolve`] fills from the features' specs (a dataset's or an App's), so a
+/// config file only lists names: `inputs = ["camera", "lidar", "beacon"]`.
+///
 /// Missing fields take the paper's values; unknown fields are an error.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelConfig {
     /// A label for people and file metadata.
     pub name: String,
-    /// Camera image height (rows).
+    /// The observation features the network reads, by name, in order (see the type's docs).
+    /// Default: the paper's `["camera", "lidar"]`.
+    pub inputs: Vec<String>,
+    /// Shape of each input other than `camera` and `lidar`, by name (filled by
+    /// [`ModelConfig::resolve`]; a config file may leave it out).
+    pub input_shapes: BTreeMap<String, InputShape>,
+    /// Height (rows) of the image the convolutions read: the camera's, or the image input's.
     pub image_height: usize,
-    /// Camera image width (columns).
+    /// Width (columns) of that image.
     pub image_width: usize,
-    /// Camera image channels (3 = RGB).
+    /// Channels of that image (3 = RGB).
     pub image_channels: usize,
-    /// LiDAR rays per scan.
+    /// LiDAR rays per scan (the length of the `lidar` input; unused without one).
     pub lidar_rays: usize,
     /// Filters of each convolution of the image branch (may be empty: the raw image is flattened).
     pub conv_filters: Vec<usize>,
@@ -34,8 +52,9 @@ pub struct ModelConfig {
     pub conv_padding: Padding,
     /// Widths of the LiDAR branch's dense layers (may be empty: raw LiDAR joins the fusion).
     pub lidar_widths: Vec<usize>,
-    /// Beyond the paper: the action applied at the previous tick, one-hot, joins the LiDAR
-    /// branch's input (so that branch reads `lidar_rays + actions` values). It tells the network
+    /// Beyond the paper: the action applied at the previous tick, one-hot, joins the vector
+    /// branch's input, after the vector features (so the paper's inputs give
+    /// `lidar_rays + actions` values). It tells the network
     /// which way it was already turning, which the scripted expert also knows; without it a
     /// memoryless policy dithers left-right where the expert's choice is a close call.
     pub previous_action: bool,
@@ -50,6 +69,24 @@ impl Default for ModelConfig {
         Self::paper()
     }
 }
+
+/// Kind and per-frame shape of an input feature other than the built-in `camera` and `lidar`
+/// (as in its `cavenav_core::FeatureSpec`).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputShape {
+    /// Vector (joins the vector branch) or image (read by the convolutions).
+    pub kind: FeatureKind,
+    /// Shape of one frame's value.
+    pub shape: Vec<usize>,
+}
+
+/// The paper's inputs, in order.
+pub const PAPER_INPUTS: [&str; 2] = [CAMERA, LIDAR];
+/// Name of the built-in camera feature.
+const CAMERA: &str = "camera";
+/// Name of the built-in LiDAR feature.
+const LIDAR: &str = "lidar";
 
 /// Name, shape and Glorot fans of one parameter tensor.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -67,6 +104,8 @@ impl ModelConfig {
     pub fn paper() -> Self {
         Self {
             name: "paper".into(),
+            inputs: PAPER_INPUTS.iter().map(|s| s.to_string()).collect(),
+            input_shapes: BTreeMap::new(),
             image_height: 64,
             image_width: 64,
             image_channels: 3,
@@ -140,10 +179,108 @@ impl ModelConfig {
         })
     }
 
-    /// Values per sample of the vector input: the LiDAR rays, then the previous action one-hot
-    /// when [`ModelConfig::previous_action`] is set.
+    /// The same config reading `inputs` (names, in order; shapes of new names are filled by
+    /// [`ModelConfig::resolve`]).
+    pub fn with_inputs<S: AsRef<str>>(mut self, inputs: &[S]) -> Self {
+        self.inputs = inputs.iter().map(|s| s.as_ref().to_string()).collect();
+        self.input_shapes.retain(|name, _| self.inputs.contains(name));
+        self
+    }
+
+    /// Kind of input `name`: `None` when it is not an input or its shape is not known yet.
+    pub fn input_kind(&self, name: &str) -> Option<FeatureKind> {
+        if !self.inputs.iter().any(|i| i == name) {
+            return None;
+        }
+        match name {
+            CAMERA => Some(FeatureKind::Image),
+            LIDAR => Some(FeatureKind::Vector),
+            _ => self.input_shapes.get(name).map(|s| s.kind),
+        }
+    }
+
+    /// Shape of one frame of input `name`: `None` when it is not an input or its shape is not
+    /// known yet.
+    pub fn input_shape(&self, name: &str) -> Option<Vec<usize>> {
+        self.input_kind(name)?;
+        match name {
+            CAMERA => Some(vec![self.image_height, self.image_width, self.image_channels]),
+            LIDAR => Some(vec![self.lidar_rays]),
+            _ => self.input_shapes.get(name).map(|s| s.shape.clone()),
+        }
+    }
+
+    /// The image input's name (the first one, if the config is invalid and has several).
+    pub fn image_input(&self) -> Option<&str> {
+        self.inputs
+            .iter()
+            .map(String::as_str)
+            .find(|name| self.input_kind(name) == Some(FeatureKind::Image))
+    }
+
+    /// The vector inputs' names, in the order they are concatenated.
+    pub fn vector_input_names(&self) -> impl Iterator<Item = &str> + '_ {
+        self.inputs
+            .iter()
+            .map(String::as_str)
+            .filter(|name| self.input_kind(name) == Some(FeatureKind::Vector))
+    }
+
+    /// Values per sample of the vector input: the vector features in `inputs` order (the
+    /// LiDAR's rays for the paper), then the previous action one-hot when
+    /// [`ModelConfig::previous_action`] is set.
     pub fn vector_inputs(&self) -> usize {
-        self.lidar_rays + if self.previous_action { self.actions } else { 0 }
+        let features: usize = self
+            .vector_input_names()
+            .filter_map(|name| self.input_shape(name))
+            .map(|shape| shape.iter().product::<usize>())
+            .sum();
+        features + if self.previous_action { self.actions } else { 0 }
+    }
+
+    /// Matches the config's inputs with `available` features (a dataset's observations, an
+    /// App's `ObservationFeatures`): every input must be there, `camera` and `lidar` with the
+    /// config's shapes, an image input with `image_*`, any other input with the shape
+    /// recorded in [`ModelConfig::input_shapes`] (recorded here when absent). Returns the
+    /// config with the shapes recorded, and the inputs' specs in `inputs` order. The errors
+    /// name the feature and both shapes.
+    pub fn resolve<'a>(
+        &self,
+        available: impl IntoIterator<Item = &'a FeatureSpec>,
+    ) -> Result<(ModelConfig, Vec<FeatureSpec>), PolicyError> {
+        let available: Vec<&FeatureSpec> = available.into_iter().collect();
+        let mut config = self.clone();
+        let mut specs = Vec::with_capacity(self.inputs.len());
+        for name in &self.inputs {
+            let Some(spec) = available.iter().find(|s| &s.name == name) else {
+                let names: Vec<&str> = available.iter().map(|s| s.name.as_str()).collect();
+                return Err(self.invalid(format!(
+                    "it reads the feature `{name}`, which is not among the features available ({})",
+                    names.join(", ")
+                )));
+            };
+            let expected = match name.as_str() {
+                CAMERA => Some((FeatureKind::Image, vec![self.image_height, self.image_width, self.image_channels])),
+                LIDAR => Some((FeatureKind::Vector, vec![self.lidar_rays])),
+                _ => self.input_shapes.get(name).map(|s| (s.kind, s.shape.clone())),
+            };
+            match expected {
+                Some((kind, shape)) if (kind, &shape) != (spec.kind, &spec.shape) => {
+                    return Err(self.invalid(format!(
+                        "it reads `{name}` as {kind:?} {shape:?}, but the feature `{name}` is {:?} {:?}",
+                        spec.kind, spec.shape
+                    )));
+                }
+                Some(_) => {}
+                None => {
+                    let shape = InputShape { kind: spec.kind, shape: spec.shape.clone() };
+                    config.input_shapes.insert(name.clone(), shape);
+                }
+            }
+            specs.push((*spec).clone());
+        }
+        config.validate_resolved()?;
+        Ok((config, specs))
     }
 
     /// Width of the LiDAR features that join the concatenation.
@@ -151,7 +288,9 @@ impl ModelConfig {
         self.lidar_widths.last().copied().unwrap_or(self.vector_inputs())
     }
 
-    /// Checks that the config describes a network; the error names the first problem.
+    /// Checks that the config describes a network; the error names the first problem. Inputs
+    /// whose shapes are not known yet pass (see [`ModelConfig::resolve`]); building a network
+    /// needs them.
     pub fn validate(&self) -> Result<(), PolicyError> {
         let positive = [
             ("image_height", self.image_height),
@@ -165,6 +304,7 @@ impl ModelConfig {
         if let Some((field, _)) = positive.iter().find(|(_, v)| *v == 0) {
             return Err(self.invalid(format!("`{field}` must be positive")));
         }
+        self.validate_inputs()?;
         for (field, widths) in [
             ("conv_filters", &self.conv_filters),
             ("lidar_widths", &self.lidar_widths),
@@ -179,8 +319,9 @@ impl ModelConfig {
     }
 
     /// Every parameter tensor, in the network's order (conv, LiDAR, head; weight before bias).
+    /// Needs a resolved config (every input's shape known).
     pub fn param_specs(&self) -> Result<Vec<ParamSpec>, PolicyError> {
-        self.validate()?;
+        self.validate_resolved()?;
         let mut specs = Vec::new();
         let mut push =
             |prefix: &str, i: usize, weight: Vec<usize>, fans: (usize, usize), out: usize| {
@@ -258,6 +399,77 @@ impl ModelConfig {
             forward: 2 * forward,
             backward: 2 * (forward + input_grads),
         })
+    }
+
+    /// True when every input's shape is known (the built-ins', or recorded in
+    /// [`ModelConfig::input_shapes`]); see [`ModelConfig::resolve`].
+    pub fn is_resolved(&self) -> bool {
+        self.inputs.iter().all(|name| self.input_kind(name).is_some())
+    }
+
+    /// Checks `inputs` and `input_shapes` (see [`ModelConfig::validate`]): names once each,
+    /// shapes only for inputs other than the built-ins; once resolved, exactly one image input
+    /// with the `image_*` shape and a non-empty vector input.
+    fn validate_inputs(&self) -> Result<(), PolicyError> {
+        if self.inputs.is_empty() {
+            return Err(self.invalid("`inputs` names no feature".into()));
+        }
+        for (i, name) in self.inputs.iter().enumerate() {
+            if self.inputs[..i].contains(name) {
+                return Err(self.invalid(format!("input `{name}` is listed twice")));
+            }
+        }
+        for (name, shape) in &self.input_shapes {
+            if name == CAMERA || name == LIDAR {
+                return Err(self.invalid(format!(
+                    "`input_shapes` cannot hold `{name}`: its shape is `image_*` / `lidar_rays`"
+                )));
+            }
+            if !self.inputs.contains(name) {
+                return Err(self.invalid(format!("`input_shapes` holds `{name}`, which is not an input")));
+            }
+            if shape.shape.is_empty() || shape.shape.contains(&0) {
+                return Err(self.invalid(format!("input `{name}` has the empty shape {:?}", shape.shape)));
+            }
+        }
+        let images: Vec<&str> = self
+            .inputs
+            .iter()
+            .map(String::as_str)
+            .filter(|name| self.input_kind(name) == Some(FeatureKind::Image))
+            .collect();
+        if images.len() > 1 || (self.is_resolved() && images.is_empty()) {
+            return Err(self.invalid(format!(
+                "the network reads exactly one image feature (the convolutions' input), not {images:?}"
+            )));
+        }
+        let wanted = [self.image_height, self.image_width, self.image_channels];
+        if let Some(image) = images.first()
+            && let Some(shape) = self.input_shape(image)
+            && shape != wanted
+        {
+            return Err(self.invalid(format!(
+                "image input `{image}` is {shape:?} but `image_*` say {wanted:?}"
+            )));
+        }
+        if self.is_resolved() && self.vector_inputs() == 0 {
+            return Err(self.invalid(
+                "the vector branch reads nothing: add a vector feature or `previous_action`".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// [`ModelConfig::validate`], and every input's shape known.
+    fn validate_resolved(&self) -> Result<(), PolicyError> {
+        self.validate()?;
+        if let Some(name) = self.inputs.iter().find(|name| self.input_kind(name).is_none()) {
+            return Err(self.invalid(format!(
+                "the shape of input `{name}` is unknown: resolve the config against the features \
+                 (ModelConfig::resolve, which `cavenav train` does with the dataset's)"
+            )));
+        }
+        Ok(())
     }
 
     fn invalid(&self, why: String) -> PolicyError {
@@ -415,5 +627,54 @@ mod tests {
             .validate()
             .is_err()
         );
+    }
+
+    fn beacon_spec(len: usize) -> FeatureSpec {
+        FeatureSpec::new("beacon", vec![len], cavenav_core::Dtype::F32, FeatureKind::Vector, 1.0)
+    }
+
+    fn paper_features() -> Vec<FeatureSpec> {
+        let preset = cavenav_core::Preset::paper();
+        cavenav_core::ObservationFeatures::builtin(&preset).specs().cloned().collect()
+    }
+
+    #[test]
+    fn inputs_resolve_against_features_and_widen_the_vector_branch() {
+        let mut available = paper_features();
+        available.push(beacon_spec(4));
+        let config = ModelConfig::fast().with_inputs(&["camera", "lidar", "beacon"]);
+        config.validate().unwrap();
+        assert!(!config.is_resolved());
+        assert!(config.param_specs().unwrap_err().to_string().contains("`beacon` is unknown"));
+        let (resolved, specs) = config.resolve(&available).unwrap();
+        assert_eq!(specs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), ["camera", "lidar", "beacon"]);
+        assert_eq!(resolved.vector_inputs(), 20 + 4 + 3);
+        let lidar0 = resolved.param_specs().unwrap().into_iter().find(|p| p.name == "lidar.0.weight").unwrap();
+        assert_eq!(lidar0.shape, [27, 64]);
+        // Resolving again is a no-op; a feature of another shape is refused, naming both.
+        assert_eq!(resolved.resolve(&available).unwrap().0, resolved);
+        *available.last_mut().unwrap() = beacon_spec(5);
+        let e = resolved.resolve(&available).unwrap_err().to_string();
+        assert!(e.contains("`beacon` as Vector [4]") && e.contains("Vector [5]"), "{e}");
+        // The paper's config reads a subset of what a dataset offers.
+        let (paper, specs) = ModelConfig::paper().resolve(&available).unwrap();
+        assert_eq!((paper, specs.len()), (ModelConfig::paper(), 2));
+        let e = config.resolve(&paper_features()).unwrap_err().to_string();
+        assert!(e.contains("`beacon`, which is not among the features available (camera, lidar)"), "{e}");
+    }
+
+    #[test]
+    fn input_lists_need_one_image_and_unique_names() {
+        let e = ModelConfig::paper().with_inputs(&["lidar"]).validate().unwrap_err().to_string();
+        assert!(e.contains("exactly one image"), "{e}");
+        let e = ModelConfig::paper().with_inputs(&["camera", "camera"]).validate().unwrap_err().to_string();
+        assert!(e.contains("twice"), "{e}");
+        let no_vector = ModelConfig { previous_action: false, ..ModelConfig::paper() }.with_inputs(&["camera"]);
+        assert!(no_vector.validate().unwrap_err().to_string().contains("vector branch reads nothing"));
+        let camera_only = ModelConfig { previous_action: true, ..ModelConfig::paper() }.with_inputs(&["camera"]);
+        assert_eq!(camera_only.vector_inputs(), 3, "the previous action alone feeds the vector branch");
+        // Old configs (no `inputs`) read the paper's sensors.
+        let old: ModelConfig = serde_json::from_str(r#"{"name": "old", "lidar_rays": 10}"#).unwrap();
+        assert_eq!(old.inputs, PAPER_INPUTS);
     }
 }

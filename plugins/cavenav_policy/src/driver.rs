@@ -1,5 +1,7 @@
 //! The autonomous mode: a trained [`PolicyNet`] picks the action of every agent whose
-//! [`Driver`] is [`Driver::Policy`], from that agent's own camera image and LiDAR scan.
+//! [`Driver`] is [`Driver::Policy`], from that agent's own observation features: the ones the
+//! model's config names in its `inputs` (the paper's camera image and LiDAR scan by default, or
+//! any sensor plugin's), read through the App's [`ObservationFeatures`].
 //!
 //! Each tick, the agents of running episodes are sorted by environment slot and cut into
 //! chunks of [`PolicyDriverSettings::chunk_size`]; each chunk is one batched forward pass, and
@@ -14,18 +16,19 @@ use std::sync::Arc;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemState;
 use cavenav_core::{
-    Action, Agent, Camera, Driver, Environment, Episode, EpisodeStatus, InEnv, Lidar, Preset,
-    SimTick, TickSystems,
+    Action, Agent, Driver, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv,
+    ObservationFeatures, Preset, SimTick, TickSystems,
 };
 
 use crate::input::argmax;
-use crate::{ImageData, InputBatch, PolicyError, PolicyNet, push_previous_action};
+use crate::{ImageData, InputBatch, InputRows, PolicyError, PolicyNet};
 
 /// Number of past actions the oscillation nudge looks at.
 pub const NUDGE_WINDOW: usize = 4;
 
-/// Why a network cannot drive under a preset.
+/// Why a network cannot drive in an App.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PolicyDriverError {
     /// The network's inputs or outputs do not fit the preset's sensors and actions.
@@ -41,26 +44,56 @@ pub enum PolicyDriverError {
         /// One entry per differing quantity: `what: model X, preset Y`.
         mismatches: Vec<String>,
     },
+    /// The network reads a feature that no sensor of the App provides.
+    #[error(
+        "model `{model}` reads the observation feature `{feature}`, which no sensor of this App provides \
+         (it has: {}); add the plugin of the sensor that registers `{feature}`",
+        .available.join(", ")
+    )]
+    MissingFeature {
+        /// The model config's name.
+        model: String,
+        /// The feature the model reads.
+        feature: String,
+        /// The App's features, in order.
+        available: Vec<String>,
+    },
 }
 
 /// The network that drives agents with [`Driver::Policy`]: read-only, shared (cloning it clones
 /// an `Arc`), so many Apps can use one loaded model.
 ///
-/// Built with [`PolicyModel::new`], which checks the network against the preset it will drive
-/// under. Insert it as a resource; replacing it (loading another model) takes effect next tick.
+/// Built with [`PolicyModel::new`] (the built-in sensors of a preset) or
+/// [`PolicyModel::for_features`] (an App's sensors, plugins included), which check that the App
+/// provides every feature the network reads. Insert it as a resource; replacing it (loading
+/// another model) takes effect next tick.
 #[derive(Resource, Clone, Debug)]
 pub struct PolicyModel {
     net: Arc<PolicyNet>,
 }
 
 impl PolicyModel {
-    /// Wraps `net` after checking that it fits `preset`: camera width, height and 3 channels,
-    /// LiDAR rays, 3 actions, and that its LiDAR divisor is the preset's `lidar.normaliser`
-    /// (the network is fed with its own normalisation; a different one means it was trained
-    /// under other settings). The error lists every mismatch.
+    /// Wraps `net` after checking that the built-in sensors of `preset` feed it
+    /// ([`check_fits`]): camera width, height and 3 channels, LiDAR rays, 3 actions, the
+    /// normalisers it was trained with, and no feature beyond `camera` and `lidar` (a model
+    /// that reads a sensor plugin's feature needs [`PolicyModel::for_features`]). The error
+    /// lists every mismatch, or names the missing feature.
     pub fn new(net: impl Into<Arc<PolicyNet>>, preset: &Preset) -> Result<Self, PolicyDriverError> {
         let net = net.into();
         check_fits(&net, preset)?;
+        Ok(Self { net })
+    }
+
+    /// Wraps `net` after checking it against the features of an App (its
+    /// [`ObservationFeatures`], built-in and plugins' alike; see [`check_features`]); `preset`
+    /// names the settings in errors.
+    pub fn for_features(
+        net: impl Into<Arc<PolicyNet>>,
+        features: &ObservationFeatures,
+        preset: &Preset,
+    ) -> Result<Self, PolicyDriverError> {
+        let net = net.into();
+        check_features(&net, features, &preset.name)?;
         Ok(Self { net })
     }
 
@@ -115,51 +148,65 @@ impl PolicyModel {
     }
 }
 
-/// Checks that `net` can read the preset's sensors and write its actions (see [`PolicyModel::new`]).
+/// Checks that the built-in sensors of `preset` can feed `net` and that it writes the
+/// preset's actions: [`check_features`] against `ObservationFeatures::builtin(preset)`.
 pub fn check_fits(net: &PolicyNet, preset: &Preset) -> Result<(), PolicyDriverError> {
+    check_features(net, &ObservationFeatures::builtin(preset), &preset.name)
+}
+
+/// Checks that `features` (an App's) provide every feature `net` reads, with the shape, dtype,
+/// kind and normaliser the network was trained on, and that it writes 3 actions. A missing
+/// feature is [`PolicyDriverError::MissingFeature`]; other differences are listed in
+/// [`PolicyDriverError::Mismatch`] (`camera width: model 8, preset 64`, `LiDAR rays: ...`,
+/// `` `beacon` shape: ... ``). `preset` names the settings in the error.
+pub fn check_features(net: &PolicyNet, features: &ObservationFeatures, preset: &str) -> Result<(), PolicyDriverError> {
     let c = net.config();
-    let n = net.normalization();
     let mut mismatches = Vec::new();
-    let mut compare = |what: &str, model: String, preset: String| {
+    let mut compare = |what: String, model: String, preset: String| {
         if model != preset {
             mismatches.push(format!("{what}: model {model}, preset {preset}"));
         }
     };
-    compare(
-        "camera width",
-        c.image_width.to_string(),
-        preset.camera.width.to_string(),
-    );
-    compare(
-        "camera height",
-        c.image_height.to_string(),
-        preset.camera.height.to_string(),
-    );
-    compare("image channels", c.image_channels.to_string(), "3".into());
-    compare(
-        "LiDAR rays",
-        c.lidar_rays.to_string(),
-        preset.lidar.rays.to_string(),
-    );
-    compare(
-        "actions",
-        c.actions.to_string(),
-        Action::ALL.len().to_string(),
-    );
-    compare(
-        "LiDAR divisor",
-        n.lidar_divisor.to_string(),
-        preset.lidar.normaliser.to_string(),
-    );
+    for spec in net.inputs().specs() {
+        let Some(have) = features.get(&spec.name) else {
+            return Err(PolicyDriverError::MissingFeature {
+                model: c.name.clone(),
+                feature: spec.name.clone(),
+                available: features.specs().map(|s| s.name.clone()).collect(),
+            });
+        };
+        compare_specs(spec, have, &mut compare);
+    }
+    compare("actions".into(), c.actions.to_string(), Action::ALL.len().to_string());
     if mismatches.is_empty() {
         Ok(())
     } else {
-        Err(PolicyDriverError::Mismatch {
-            model: c.name.clone(),
-            preset: preset.name.clone(),
-            mismatches,
-        })
+        Err(PolicyDriverError::Mismatch { model: c.name.clone(), preset: preset.to_string(), mismatches })
     }
+}
+
+/// Compares the spec a model reads with the one the App has, worded per feature: the camera's
+/// and the LiDAR's as their settings, any other by field.
+fn compare_specs(model: &FeatureSpec, have: &FeatureSpec, compare: &mut impl FnMut(String, String, String)) {
+    let axis = |shape: &[usize], i: usize| shape.get(i).map_or("-".to_string(), usize::to_string);
+    match model.name.as_str() {
+        "camera" => {
+            for (what, i) in [("camera width", 1), ("camera height", 0), ("image channels", 2)] {
+                compare(what.into(), axis(&model.shape, i), axis(&have.shape, i));
+            }
+            compare("camera divisor".into(), model.normaliser.to_string(), have.normaliser.to_string());
+        }
+        "lidar" => {
+            compare("LiDAR rays".into(), axis(&model.shape, 0), axis(&have.shape, 0));
+            compare("LiDAR divisor".into(), model.normaliser.to_string(), have.normaliser.to_string());
+        }
+        name => {
+            compare(format!("`{name}` shape"), format!("{:?}", model.shape), format!("{:?}", have.shape));
+            compare(format!("`{name}` normaliser"), model.normaliser.to_string(), have.normaliser.to_string());
+        }
+    }
+    compare(format!("`{}` dtype", model.name), model.dtype.name().into(), have.dtype.name().into());
+    compare(format!("`{}` kind", model.name), format!("{:?}", model.kind), format!("{:?}", have.kind));
 }
 
 /// How the policy driver runs.
@@ -187,11 +234,14 @@ impl Default for PolicyDriverSettings {
 
 /// Adds the policy driver. The caller inserts a [`PolicyModel`] (before or after the plugin).
 ///
-/// Resources: [`PolicyDriverSettings`] (this plugin's `settings`).
+/// Resources: [`PolicyDriverSettings`] (this plugin's `settings`), [`ObservationFeatures`]
+/// (the built-in ones, if absent).
 ///
 /// Systems, in [`SimTick`], inside [`TickSystems::Decide`]:
 /// - [`decide_policy`]: writes the `Action` of every agent with `Driver::Policy` whose episode is
 ///   running: one batched forward pass per chunk of agents, the most probable action each.
+///
+/// At `finish`, a model that does not fit the App's features is logged as an error.
 #[derive(Clone, Debug, Default)]
 pub struct PolicyDriverPlugin {
     /// How the driver runs.
@@ -200,6 +250,7 @@ pub struct PolicyDriverPlugin {
 
 impl Plugin for PolicyDriverPlugin {
     fn build(&self, app: &mut App) {
+        ObservationFeatures::init(app.world_mut());
         app.insert_resource(self.settings.clone());
         app.add_systems(SimTick, decide_policy.in_set(TickSystems::Decide));
     }
@@ -209,8 +260,9 @@ impl Plugin for PolicyDriverPlugin {
         let Some(preset) = world.get_resource::<Preset>() else {
             return;
         };
-        if let Some(model) = world.get_resource::<PolicyModel>()
-            && let Err(e) = check_fits(model.net(), preset)
+        if let (Some(model), Some(features)) =
+            (world.get_resource::<PolicyModel>(), world.get_resource::<ObservationFeatures>())
+            && let Err(e) = check_features(model.net(), features, &preset.name)
         {
             tracing::error!("policy driver: {e}");
         }
@@ -244,31 +296,56 @@ pub fn alternates_turns(recent: &[Action]) -> bool {
 pub struct PolicyScratch {
     agents: Vec<(u32, Entity)>,
     batch: Vec<Entity>,
-    images: Vec<u8>,
-    lidar: Vec<f32>,
+    rows: Option<InputRows>,
+    decisions: Vec<(Entity, Action)>,
     problem_logged: bool,
 }
 
+/// What [`decide_policy`] reads of agents and environments.
+type DecideState = SystemState<(
+    Query<'static, 'static, (Entity, &'static InEnv, &'static Driver, &'static Action), With<Agent>>,
+    Query<'static, 'static, (&'static Environment, &'static Episode)>,
+)>;
+
 /// Writes the network's most probable action for every agent with [`Driver::Policy`] whose
 /// episode is running, in chunks of [`PolicyDriverSettings::chunk_size`] agents (by
-/// environment slot), one forward pass per chunk. With the nudge on, an agent whose last four
-/// actions alternate left/right moves forward instead.
+/// environment slot), one forward pass per chunk. Each agent's input is made from the
+/// features the model reads, extracted through [`ObservationFeatures`] and laid out by the
+/// network's [`crate::InputLayout`]. With the nudge on, an agent whose last four actions
+/// alternate left/right moves forward instead.
 ///
-/// Without a [`PolicyModel`], or when an agent's sensors do not have the model's shapes, the
-/// actions concerned are left unchanged and the problem is logged once as an error.
-#[allow(clippy::type_complexity)]
-pub fn decide_policy(
-    model: Option<Res<PolicyModel>>,
-    settings: Res<PolicyDriverSettings>,
-    mut agents: Query<(Entity, &InEnv, &Driver, &Lidar, &Camera, &mut Action), With<Agent>>,
-    episodes: Query<(&Environment, &Episode)>,
-    mut scratch: Local<PolicyScratch>,
-) {
+/// Without a [`PolicyModel`], when the App lacks a feature the model reads, or when an agent's
+/// reading does not have the feature's shape, the actions concerned are left unchanged and the
+/// problem is logged once as an error. Exclusive: feature extractors read whole agent entities.
+pub fn decide_policy(world: &mut World, state: &mut DecideState, mut scratch: Local<PolicyScratch>) {
     let scratch = &mut *scratch;
+    scratch.decisions.clear();
+    {
+        let world: &World = world;
+        let Ok((agents, episodes)) = state.get(world) else { return };
+        decide_in(world, &agents, &episodes, scratch);
+    }
+    for &(entity, next) in &scratch.decisions {
+        if let Some(mut action) = world.get_mut::<Action>(entity)
+            && *action != next
+        {
+            *action = next;
+        }
+    }
+}
+
+/// The read-only part of [`decide_policy`]: fills `scratch.decisions`.
+#[allow(clippy::type_complexity)]
+fn decide_in(
+    world: &World,
+    agents: &Query<(Entity, &InEnv, &Driver, &Action), With<Agent>>,
+    episodes: &Query<(&Environment, &Episode)>,
+    scratch: &mut PolicyScratch,
+) {
     scratch.agents.clear();
     scratch
         .agents
-        .extend(agents.iter().filter_map(|(entity, in_env, driver, ..)| {
+        .extend(agents.iter().filter_map(|(entity, in_env, driver, _)| {
             let (env, episode) = episodes.get(in_env.0).ok()?;
             (*driver == Driver::Policy && episode.status == EpisodeStatus::Running)
                 .then_some((env.slot, entity))
@@ -276,7 +353,7 @@ pub fn decide_policy(
     if scratch.agents.is_empty() {
         return;
     }
-    let Some(model) = model else {
+    let Some(model) = world.get_resource::<PolicyModel>() else {
         log_once(&mut scratch.problem_logged, || {
             "policy driver: agents use Driver::Policy but no PolicyModel resource is present; \
              their actions are left unchanged"
@@ -284,62 +361,71 @@ pub fn decide_policy(
         });
         return;
     };
+    let net = model.net();
+    let layout = net.inputs();
+    let Some(features) = world.get_resource::<ObservationFeatures>() else {
+        log_once(&mut scratch.problem_logged, || {
+            "policy driver: the App has no ObservationFeatures resource; actions left unchanged".to_string()
+        });
+        return;
+    };
+    let indices: Result<Vec<usize>, String> = layout
+        .specs()
+        .iter()
+        .map(|spec| features.index_of(&spec.name).ok_or_else(|| spec.name.clone()))
+        .collect();
+    let indices = match indices {
+        Ok(indices) => indices,
+        Err(feature) => {
+            log_once(&mut scratch.problem_logged, || {
+                let available: Vec<String> = features.specs().map(|s| s.name.clone()).collect();
+                let e = PolicyDriverError::MissingFeature { model: net.config().name.clone(), feature, available };
+                format!("policy driver: {e}; actions left unchanged")
+            });
+            return;
+        }
+    };
+    let settings = world.get_resource::<PolicyDriverSettings>().cloned().unwrap_or_default();
     // Slot order: chunk composition is fixed by the plan, not by the ECS storage order.
     scratch.agents.sort_unstable();
-    let net = model.net();
-    let config = net.config();
-    let image_len = config.image_height * config.image_width * config.image_channels;
-    let rays = config.lidar_rays;
-    let divisor = net.normalization().lidar_divisor;
+    let rows = match &mut scratch.rows {
+        Some(rows) if rows.fits(layout) => rows,
+        slot => slot.insert(InputRows::new(layout)),
+    };
+    let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(indices.len());
     let chunk_size = settings.chunk_size.max(1);
-    let mut start = 0;
-    while start < scratch.agents.len() {
-        let end = (start + chunk_size).min(scratch.agents.len());
-        let chunk = &scratch.agents[start..end];
-        start = end;
-        scratch.images.clear();
-        scratch.lidar.clear();
+    for chunk in scratch.agents.chunks(chunk_size) {
+        rows.clear();
         scratch.batch.clear();
         for &(slot, entity) in chunk {
-            let Ok((_, _, _, lidar, camera, previous)) = agents.get(entity) else {
+            let Ok((_, _, _, previous)) = agents.get(entity) else {
                 continue;
             };
-            if camera.pixels.len() != image_len || lidar.ranges.len() != rays {
+            let agent = world.entity(entity);
+            values.clear();
+            let read = indices.iter().try_for_each(|&i| {
+                let value = features.extract(i, agent).ok_or("no such feature")?;
+                values.push(value.map_err(|e| e.to_string())?);
+                Ok::<(), String>(())
+            });
+            // The Action component still holds last tick's action: this system writes it.
+            let pushed = read.and_then(|()| layout.push(rows, &values, *previous).map_err(|e| e.to_string()));
+            if let Err(e) = pushed {
                 log_once(&mut scratch.problem_logged, || {
                     format!(
-                        "policy driver: the agent of environment {slot} senses a {}x{} image \
-                         ({} bytes) and {} LiDAR rays; model `{}` reads {}x{}x{} and {rays}; \
+                        "policy driver: the agent of environment {slot} cannot feed model `{}`: {e}; \
                          its action is left unchanged",
-                        camera.width,
-                        camera.height,
-                        camera.pixels.len(),
-                        lidar.ranges.len(),
-                        config.name,
-                        config.image_width,
-                        config.image_height,
-                        config.image_channels,
+                        net.config().name
                     )
                 });
                 continue;
-            }
-            scratch.images.extend_from_slice(&camera.pixels);
-            scratch
-                .lidar
-                .extend(lidar.ranges.iter().map(|r| r / divisor));
-            if config.previous_action {
-                // The Action component still holds last tick's action: this system writes it.
-                push_previous_action(&mut scratch.lidar, usize::from(previous.label()), config.actions);
             }
             scratch.batch.push(entity);
         }
         if scratch.batch.is_empty() {
             continue;
         }
-        let input = InputBatch {
-            images: ImageData::U8(&scratch.images),
-            lidar: &scratch.lidar,
-        };
-        let top = match model.top_actions(&input) {
+        let top = match model.top_actions(&rows.batch()) {
             Ok(top) => top,
             Err(e) => {
                 log_once(&mut scratch.problem_logged, || {
@@ -349,7 +435,7 @@ pub fn decide_policy(
             }
         };
         for (&entity, &predicted) in scratch.batch.iter().zip(&top) {
-            let Ok((_, in_env, _, _, _, mut action)) = agents.get_mut(entity) else {
+            let Ok((_, in_env, _, _)) = agents.get(entity) else {
                 continue;
             };
             let nudge = settings.nudge_oscillation
@@ -357,9 +443,7 @@ pub fn decide_policy(
                     .get(in_env.0)
                     .is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
             let next = if nudge { Action::Forward } else { predicted };
-            if *action != next {
-                *action = next;
-            }
+            scratch.decisions.push((entity, next));
         }
     }
 }
@@ -375,7 +459,7 @@ fn log_once(logged: &mut bool, message: impl FnOnce() -> String) {
 mod tests {
     use super::*;
     use crate::{ModelConfig, Predictions};
-    use cavenav_core::CorePlugin;
+    use cavenav_core::{Camera, CorePlugin, Dtype, FeatureKind, Lidar, SensorAppExt};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -476,7 +560,10 @@ mod tests {
         let err = PolicyModel::new(net, &preset).unwrap_err();
         let PolicyDriverError::Mismatch {
             model, mismatches, ..
-        } = &err;
+        } = &err
+        else {
+            panic!("{err}")
+        };
         assert_eq!(model, "small");
         assert_eq!(
             mismatches,
@@ -744,5 +831,81 @@ mod tests {
         let top = Action::from_label(predict_one(&net, &lidar, &camera).argmax(0) as u8).unwrap();
         assert_eq!(*app.world().get::<Action>(odd).unwrap(), Action::Left);
         assert_eq!(*app.world().get::<Action>(good).unwrap(), top);
+    }
+
+    /// A third-party reading for the tests: two values per agent.
+    #[derive(Component, Clone)]
+    struct Extra([f32; 2]);
+
+    fn extra_spec() -> FeatureSpec {
+        FeatureSpec::new("extra", vec![2], Dtype::F32, FeatureKind::Vector, 4.0)
+    }
+
+    /// The small network reading `camera`, `lidar` and `extra`.
+    fn extra_net() -> PolicyNet {
+        let preset = small_preset();
+        let mut features = ObservationFeatures::builtin(&preset);
+        features.register(extra_spec(), |_| None).unwrap();
+        let config = small_config().with_inputs(&["camera", "lidar", "extra"]);
+        let (config, specs) = config.resolve(features.specs()).unwrap();
+        assert_eq!(config.vector_inputs(), 5 + 2);
+        let mut net = PolicyNet::init(&config, 5).unwrap();
+        net.set_inputs(&specs).unwrap();
+        net
+    }
+
+    #[test]
+    fn a_model_reading_a_missing_feature_is_refused_by_name() {
+        let net = extra_net();
+        let err = PolicyModel::new(net.clone(), &small_preset()).unwrap_err();
+        assert!(matches!(&err, PolicyDriverError::MissingFeature { feature, .. } if feature == "extra"), "{err}");
+        let text = err.to_string();
+        assert!(text.contains("`extra`") && text.contains("camera, lidar"), "{text}");
+        let mut features = ObservationFeatures::builtin(&small_preset());
+        let mut wrong = extra_spec();
+        wrong.shape = vec![3];
+        features.register(wrong, |_| None).unwrap();
+        let err = PolicyModel::for_features(net, &features, &small_preset()).unwrap_err().to_string();
+        assert!(err.contains("`extra` shape: model [2], preset [3]"), "{err}");
+    }
+
+    #[test]
+    fn a_sensor_plugins_feature_reaches_the_network_through_the_registry() {
+        let net = extra_net();
+        let mut app = App::new();
+        app.insert_resource(small_preset());
+        app.add_plugins((CorePlugin, PolicyDriverPlugin::default()));
+        app.add_observation_feature(extra_spec(), |agent| agent.get::<Extra>().map(|e| FeatureValue::F32(&e.0)))
+            .unwrap();
+        let features = app.world().resource::<ObservationFeatures>();
+        let model = PolicyModel::for_features(net.clone(), features, &small_preset()).unwrap();
+        app.insert_resource(model);
+        app.finish();
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        // Two agents with the same camera and LiDAR but different extra readings: the
+        // network's inputs differ only in `extra`, so the decisions follow it.
+        let obs = observation(&mut rng);
+        let expected = |extra: [f32; 2]| {
+            let mut scan: Vec<f32> = obs.0.ranges.iter().map(|r| r / 13.3).collect();
+            // The vector input: LiDAR / 13.3, then `extra` / 4 (no previous action in this config).
+            scan.extend(extra.iter().map(|v| v / 4.0));
+            net.predict(&InputBatch { images: ImageData::U8(&obs.1.pixels), lidar: &scan }).unwrap().argmax(0)
+        };
+        let readings: Vec<[f32; 2]> = (0..40).map(|i| [i as f32 * 100.0 - 2000.0, 2000.0 - i as f32 * 70.0]).collect();
+        let agents: Vec<Entity> = readings
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let agent = spawn_agent(&mut app, i as u32, Driver::Policy, obs.clone());
+                app.world_mut().entity_mut(agent).insert(Extra(*r));
+                agent
+            })
+            .collect();
+        tick(&mut app);
+        let decided: Vec<usize> =
+            agents.iter().map(|&a| app.world().get::<Action>(a).unwrap().label() as usize).collect();
+        let wanted: Vec<usize> = readings.iter().map(|r| expected(*r)).collect();
+        assert_eq!(decided, wanted);
+        assert!(wanted.iter().any(|a| *a != wanted[0]), "the extra reading changes decisions: {wanted:?}");
     }
 }

@@ -1,4 +1,10 @@
-//! A batch of observations as the network reads them, and its predictions.
+//! A batch of observations as the network reads them, and its predictions; and the one place
+//! that turns observation features into a network's input rows ([`InputLayout`],
+//! [`InputRows`]), used alike by the policy driver and by training.
+
+use cavenav_core::{Action, Dtype, FeatureKind, FeatureSpec, FeatureValue};
+
+use crate::{InputNormalization, ModelConfig, PolicyError};
 
 /// Camera images of a batch, `[batch, height, width, channels]` row-major (HWC per image, the
 /// layout cavenav's camera produces).
@@ -25,14 +31,16 @@ impl ImageData<'_> {
     }
 }
 
-/// One batch of observations: images and LiDAR scans of the same samples.
+/// One batch of observations: the image input and the vector input of the same samples
+/// (build one from features with [`InputRows`]).
 #[derive(Clone, Copy, Debug)]
 pub struct InputBatch<'a> {
-    /// `[batch, height, width, channels]`.
+    /// The image input, `[batch, height, width, channels]`.
     pub images: ImageData<'a>,
-    /// `[batch, rays]`, already normalised (ranges / [`crate::InputNormalization::lidar_divisor`]);
-    /// with [`crate::ModelConfig::previous_action`], `[batch, rays + actions]`: each scan followed
-    /// by the one-hot of the action applied at the previous tick (see [`push_previous_action`]).
+    /// The vector input, `[batch, values]`, already normalised: the vector features in the
+    /// config's `inputs` order (for the paper, the LiDAR ranges / its normaliser), then, with
+    /// [`crate::ModelConfig::previous_action`], the one-hot of the action applied at the
+    /// previous tick (see [`push_previous_action`]).
     pub lidar: &'a [f32],
 }
 
@@ -40,6 +48,293 @@ pub struct InputBatch<'a> {
 /// input row, for a [`crate::ModelConfig::previous_action`] network.
 pub fn push_previous_action(row: &mut Vec<f32>, previous: usize, actions: usize) {
     row.extend((0..actions).map(|a| if a == previous { 1.0 } else { 0.0 }));
+}
+
+/// How a network's inputs are made from observation features: the spec of each input
+/// feature, in the config's `inputs` order (name, shape, dtype, normaliser, kind, as the
+/// sensors declare them), and where its values go.
+///
+/// The image feature fills the image input: `u8` images are kept raw (the network divides by
+/// the spec's normaliser when it makes its tensors, so a training set of images stays bytes),
+/// `f32` ones are divided on the way in. Every vector feature, divided by its normaliser (a `u8`
+/// one converted to `f32`), is appended to the vector input in order, and the previous action's
+/// one-hot last when the config reads it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputLayout {
+    specs: Vec<FeatureSpec>,
+    image: usize,
+    previous_action: bool,
+    actions: usize,
+    vector_len: usize,
+}
+
+impl InputLayout {
+    /// The layout of `config` (validated) reading the features `specs` (in `inputs` order:
+    /// same names, kinds and shapes as the config says; dtypes and normalisers as the
+    /// sensors declare).
+    pub fn new(config: &ModelConfig, specs: &[FeatureSpec]) -> Result<Self, PolicyError> {
+        config.param_specs()?;
+        let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+        if names != config.inputs {
+            return Err(PolicyError::Input {
+                what: "input features",
+                expected: format!("{:?} (the config's `inputs`)", config.inputs),
+                found: format!("{names:?}"),
+            });
+        }
+        for spec in specs {
+            spec.validate().map_err(|e| PolicyError::Config { name: config.name.clone(), why: e.to_string() })?;
+            let expected = (config.input_kind(&spec.name), config.input_shape(&spec.name));
+            if expected != (Some(spec.kind), Some(spec.shape.clone())) {
+                return Err(PolicyError::Input {
+                    what: "input feature",
+                    expected: format!("`{}` as {:?} {:?} (the config)", spec.name, expected.0, expected.1),
+                    found: format!("{:?} {:?}", spec.kind, spec.shape),
+                });
+            }
+        }
+        let image = specs.iter().position(|s| s.kind == FeatureKind::Image).ok_or_else(|| PolicyError::Config {
+            name: config.name.clone(),
+            why: "no image input".into(),
+        })?;
+        Ok(Self {
+            specs: specs.to_vec(),
+            image,
+            previous_action: config.previous_action,
+            actions: config.actions,
+            vector_len: config.vector_inputs(),
+        })
+    }
+
+    /// The layout a config implies before any sensor declared its features: `camera` `u8` and
+    /// `lidar` `f32` divided as `normalization` says, any other input `f32` divided by 1 (replace
+    /// it with the real specs: [`crate::PolicyNet::set_inputs`]).
+    pub fn assumed(config: &ModelConfig, normalization: &InputNormalization) -> Result<Self, PolicyError> {
+        config.param_specs()?;
+        let specs: Vec<FeatureSpec> = config
+            .inputs
+            .iter()
+            .map(|name| {
+                let kind = config.input_kind(name).unwrap_or(FeatureKind::Vector);
+                let shape = config.input_shape(name).unwrap_or_default();
+                let (dtype, normaliser) = match name.as_str() {
+                    "camera" => (Dtype::U8, normalization.image_divisor),
+                    "lidar" => (Dtype::F32, normalization.lidar_divisor),
+                    _ => (Dtype::F32, 1.0),
+                };
+                FeatureSpec::new(name, shape, dtype, kind, normaliser)
+            })
+            .collect();
+        Self::new(config, &specs)
+    }
+
+    /// The input features' specs, in order.
+    pub fn specs(&self) -> &[FeatureSpec] {
+        &self.specs
+    }
+
+    /// The image input's spec.
+    pub fn image_spec(&self) -> &FeatureSpec {
+        &self.specs[self.image]
+    }
+
+    /// The spec called `name`, if it is an input.
+    pub fn spec(&self, name: &str) -> Option<&FeatureSpec> {
+        self.specs.iter().find(|s| s.name == name)
+    }
+
+    /// Values of one sample's image input.
+    pub fn image_len(&self) -> usize {
+        self.image_spec().elements()
+    }
+
+    /// Values of one sample's vector input.
+    pub fn vector_len(&self) -> usize {
+        self.vector_len
+    }
+
+    /// True when the image input is kept as raw bytes ([`ImageData::U8`]).
+    pub fn raw_image(&self) -> bool {
+        self.image_spec().dtype == Dtype::U8
+    }
+
+    /// The normalisation these specs imply: the image's normaliser (applied to raw bytes) and
+    /// the `lidar` feature's (or `fallback`'s without one).
+    pub fn normalization(&self, fallback: &InputNormalization) -> InputNormalization {
+        InputNormalization {
+            image_divisor: self.image_spec().normaliser,
+            lidar_divisor: self.spec("lidar").map_or(fallback.lidar_divisor, |s| s.normaliser),
+        }
+    }
+
+    /// A copy whose raw image divides by `normalization.image_divisor` and whose `lidar`
+    /// feature by `normalization.lidar_divisor`.
+    pub(crate) fn with_normalization(&self, normalization: &InputNormalization) -> Self {
+        let mut layout = self.clone();
+        if layout.raw_image() {
+            layout.specs[layout.image].normaliser = normalization.image_divisor;
+        }
+        for spec in layout.specs.iter_mut().filter(|s| s.name == "lidar") {
+            spec.normaliser = normalization.lidar_divisor;
+        }
+        layout
+    }
+
+    /// Appends one sample to `rows`: `values` are the input features' values in order (as
+    /// `cavenav_core::ObservationFeatures::extract` gives them), `previous` the action applied at
+    /// the previous tick (used when the config reads it). Nothing is appended on an error,
+    /// which names the feature.
+    pub fn push(&self, rows: &mut InputRows, values: &[FeatureValue<'_>], previous: Action) -> Result<(), PolicyError> {
+        if values.len() != self.specs.len() {
+            return Err(PolicyError::Input {
+                what: "input features of a sample",
+                expected: format!("{} values ({:?})", self.specs.len(), self.names()),
+                found: format!("{} values", values.len()),
+            });
+        }
+        for (spec, value) in self.specs.iter().zip(values) {
+            if value.dtype() != spec.dtype || value.len() != spec.elements() {
+                return Err(PolicyError::Input {
+                    what: "input feature",
+                    expected: format!("`{}` as {} x {}", spec.name, spec.elements(), spec.dtype.name()),
+                    found: format!("{} x {}", value.len(), value.dtype().name()),
+                });
+            }
+        }
+        match (&mut rows.images, values[self.image]) {
+            (ImageRows::U8(out), FeatureValue::U8(v)) => out.extend_from_slice(v),
+            (ImageRows::F32(out), FeatureValue::F32(v)) => {
+                let divisor = self.image_spec().normaliser;
+                out.extend(v.iter().map(|x| x / divisor));
+            }
+            _ => {
+                return Err(PolicyError::Input {
+                    what: "input rows",
+                    expected: format!("rows made for image `{}`", self.image_spec().name),
+                    found: "rows of another layout".into(),
+                });
+            }
+        }
+        for (spec, value) in self.specs.iter().zip(values).filter(|(s, _)| s.kind == FeatureKind::Vector) {
+            // Divided, not multiplied by the inverse: the paper's LiDAR / 13.3 bit for bit.
+            match *value {
+                FeatureValue::F32(v) => rows.vector.extend(v.iter().map(|x| x / spec.normaliser)),
+                FeatureValue::U8(v) => rows.vector.extend(v.iter().map(|&x| f32::from(x) / spec.normaliser)),
+            }
+        }
+        if self.previous_action {
+            push_previous_action(&mut rows.vector, usize::from(previous.label()), self.actions);
+        }
+        rows.len += 1;
+        Ok(())
+    }
+
+    fn names(&self) -> Vec<&str> {
+        self.specs.iter().map(|s| s.name.as_str()).collect()
+    }
+}
+
+/// Image inputs of [`InputRows`].
+#[derive(Clone, Debug, PartialEq)]
+enum ImageRows {
+    U8(Vec<u8>),
+    F32(Vec<f32>),
+}
+
+/// Samples' inputs, back to back, as [`InputLayout::push`] appends them; [`InputRows::batch`]
+/// lends them to the network. Reuse one across ticks or mini-batches ([`InputRows::clear`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputRows {
+    images: ImageRows,
+    vector: Vec<f32>,
+    image_len: usize,
+    vector_len: usize,
+    len: usize,
+}
+
+impl InputRows {
+    /// No sample yet, for `layout`.
+    pub fn new(layout: &InputLayout) -> Self {
+        let images = if layout.raw_image() { ImageRows::U8(Vec::new()) } else { ImageRows::F32(Vec::new()) };
+        Self { images, vector: Vec::new(), image_len: layout.image_len(), vector_len: layout.vector_len(), len: 0 }
+    }
+
+    /// True when these rows were made for `layout`'s sizes and image type.
+    pub fn fits(&self, layout: &InputLayout) -> bool {
+        (self.image_len, self.vector_len, matches!(self.images, ImageRows::U8(_)))
+            == (layout.image_len(), layout.vector_len(), layout.raw_image())
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when there is no sample.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Removes every sample, keeping the memory.
+    pub fn clear(&mut self) {
+        self.truncate(0);
+    }
+
+    /// Keeps the first `n` samples.
+    pub fn truncate(&mut self, n: usize) {
+        let n = n.min(self.len);
+        match &mut self.images {
+            ImageRows::U8(v) => v.truncate(n * self.image_len),
+            ImageRows::F32(v) => v.truncate(n * self.image_len),
+        }
+        self.vector.truncate(n * self.vector_len);
+        self.len = n;
+    }
+
+    /// Reserves room for `more` samples; false when the memory is not available.
+    pub fn try_reserve(&mut self, more: usize) -> bool {
+        let images = more.saturating_mul(self.image_len);
+        let reserved = match &mut self.images {
+            ImageRows::U8(v) => v.try_reserve_exact(images).is_ok(),
+            ImageRows::F32(v) => v.try_reserve_exact(images).is_ok(),
+        };
+        reserved && self.vector.try_reserve_exact(more.saturating_mul(self.vector_len)).is_ok()
+    }
+
+    /// Bytes one sample takes.
+    pub fn sample_bytes(&self) -> usize {
+        let pixel = match self.images {
+            ImageRows::U8(_) => 1,
+            ImageRows::F32(_) => 4,
+        };
+        self.image_len * pixel + 4 * self.vector_len
+    }
+
+    /// Appends sample `i` of `other` (rows of the same layout); false if there is no such
+    /// sample or the layouts differ.
+    pub fn push_sample_of(&mut self, other: &InputRows, i: usize) -> bool {
+        if i >= other.len || (self.image_len, self.vector_len) != (other.image_len, other.vector_len) {
+            return false;
+        }
+        let (a, b) = (i * self.image_len, (i + 1) * self.image_len);
+        match (&mut self.images, &other.images) {
+            (ImageRows::U8(out), ImageRows::U8(v)) => out.extend_from_slice(&v[a..b]),
+            (ImageRows::F32(out), ImageRows::F32(v)) => out.extend_from_slice(&v[a..b]),
+            _ => return false,
+        }
+        self.vector.extend_from_slice(&other.vector[i * self.vector_len..(i + 1) * self.vector_len]);
+        self.len += 1;
+        true
+    }
+
+    /// The samples as the network's input batch.
+    pub fn batch(&self) -> InputBatch<'_> {
+        let images = match &self.images {
+            ImageRows::U8(v) => ImageData::U8(v),
+            ImageRows::F32(v) => ImageData::F32(v),
+        };
+        InputBatch { images, lidar: &self.vector }
+    }
 }
 
 /// Action probabilities of a batch, `[batch, actions]` row-major.
@@ -118,5 +413,50 @@ mod tests {
         assert!((p.row(0)[1] - 1.0 / 3.0).abs() < 1e-6);
         assert_eq!(p.argmax(1), 0);
         assert_eq!(p.argmax(0), 0, "ties go to the lowest index");
+    }
+
+    fn layout(previous_action: bool) -> InputLayout {
+        let config = ModelConfig {
+            image_height: 1,
+            image_width: 2,
+            image_channels: 1,
+            lidar_rays: 2,
+            conv_filters: vec![],
+            previous_action,
+            ..ModelConfig::paper()
+        }
+        .with_inputs(&["lidar", "camera", "count"]);
+        let specs = [
+            FeatureSpec::new("lidar", vec![2], Dtype::F32, FeatureKind::Vector, 2.0),
+            FeatureSpec::new("camera", vec![1, 2, 1], Dtype::U8, FeatureKind::Image, 255.0),
+            FeatureSpec::new("count", vec![1], Dtype::U8, FeatureKind::Vector, 4.0),
+        ];
+        let (config, _) = config.resolve(&specs).unwrap();
+        InputLayout::new(&config, &specs).unwrap()
+    }
+
+    #[test]
+    fn samples_lay_out_vectors_in_order_with_the_previous_action_last() {
+        let layout = layout(true);
+        let mut rows = InputRows::new(&layout);
+        let (lidar, camera, count) = ([4.0f32, 1.0], [7u8, 9], [2u8]);
+        let values = [FeatureValue::F32(&lidar), FeatureValue::U8(&camera), FeatureValue::U8(&count)];
+        layout.push(&mut rows, &values, Action::Right).unwrap();
+        layout.push(&mut rows, &values, Action::Forward).unwrap();
+        assert_eq!(rows.len(), 2);
+        let batch = rows.batch();
+        assert!(matches!(batch.images, ImageData::U8(px) if px == [7, 9, 7, 9]), "raw bytes: {batch:?}");
+        assert_eq!(batch.lidar, [2.0, 0.5, 0.5, 0.0, 0.0, 1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]);
+        // A wrong value appends nothing and names the feature.
+        let short = [FeatureValue::F32(&lidar[..1]), FeatureValue::U8(&camera), FeatureValue::U8(&count)];
+        let e = layout.push(&mut rows, &short, Action::Left).unwrap_err().to_string();
+        assert!(e.contains("`lidar`") && rows.len() == 2, "{e}");
+        let mut copy = InputRows::new(&layout);
+        assert!(copy.push_sample_of(&rows, 1) && !copy.push_sample_of(&rows, 2));
+        assert_eq!(copy.batch().lidar, &rows.batch().lidar[6..]);
+        rows.truncate(1);
+        assert_eq!(rows.batch().lidar.len(), 6);
+        let other = self::layout(false);
+        assert!(!InputRows::new(&other).fits(&layout), "another vector width");
     }
 }

@@ -15,15 +15,15 @@ mod sgemm;
 mod train;
 
 pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
-pub use config::{FlopCount, InputNormalization, ModelConfig, ParamSpec};
+pub use config::{FlopCount, InputNormalization, InputShape, ModelConfig, PAPER_INPUTS, ParamSpec};
 pub use conv::{Activation, Conv2dSpec, ConvGeometry, Padding, Shape4, conv2d};
 pub use dense::{DenseSpec, Shape2, dense};
 pub use driver::{
     NUDGE_WINDOW, PolicyDriverError, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel,
-    PolicyScratch, alternates_turns, check_fits, decide_policy,
+    PolicyScratch, alternates_turns, check_features, check_fits, decide_policy,
 };
 pub use error::PolicyError;
-pub use input::{ImageData, InputBatch, Predictions, push_previous_action};
+pub use input::{ImageData, InputBatch, InputLayout, InputRows, Predictions, push_previous_action};
 pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
 pub use param::Param;
 pub use train::{StepStats, TrainConfig};

@@ -10,7 +10,7 @@ use crate::PolicyError;
 use crate::config::{InputNormalization, ModelConfig};
 use crate::conv::{Activation, Shape4, conv2d};
 use crate::dense::{DenseSpec, Shape2, dense};
-use crate::input::{ImageData, InputBatch, Predictions};
+use crate::input::{ImageData, InputBatch, InputLayout, Predictions};
 use crate::param::Param;
 
 /// Images `[B, H, W, C]` as the network reads them (normalised, NHWC), on dfdx's CPU device.
@@ -36,6 +36,7 @@ struct Layer {
 pub struct PolicyNet {
     config: ModelConfig,
     normalization: InputNormalization,
+    inputs: InputLayout,
     device: Cpu,
     conv: Vec<Layer>,
     lidar: Vec<Layer>,
@@ -47,6 +48,9 @@ impl PolicyNet {
     /// `l = sqrt(6 / (fan_in + fan_out))`, conv fans counted over the kernel window, as Keras),
     /// zero biases. Parameter `i` draws from ChaCha8 stream `i` of `seed`, so the same seed
     /// always gives the same weights, and changing one layer does not reshuffle the others.
+    ///
+    /// The input features are those [`InputLayout::assumed`] gives; a network that reads
+    /// sensors' features gets their specs with [`PolicyNet::set_inputs`].
     pub fn init(config: &ModelConfig, seed: u64) -> Result<Self, PolicyError> {
         let specs = config.param_specs()?;
         let params = specs
@@ -72,17 +76,24 @@ impl PolicyNet {
                 Param::new(spec.name, spec.shape, values)
             })
             .collect::<Result<Vec<_>, PolicyError>>()?;
-        Self::from_params(config, InputNormalization::default(), params)
+        Self::from_params(config, InputNormalization::default(), None, params)
     }
 
     /// Assembles a network from parameters in [`ModelConfig::param_specs`] order (names and
-    /// shapes must match; checked).
+    /// shapes must match; checked), reading the features `inputs` (by default those
+    /// [`InputLayout::assumed`] gives under `normalization`).
     pub(crate) fn from_params(
         config: &ModelConfig,
         normalization: InputNormalization,
+        inputs: Option<&[cavenav_core::FeatureSpec]>,
         params: Vec<Param>,
     ) -> Result<Self, PolicyError> {
         normalization.validate()?;
+        let inputs = match inputs {
+            Some(specs) => InputLayout::new(config, specs)?,
+            None => InputLayout::assumed(config, &normalization)?,
+        };
+        let normalization = inputs.normalization(&normalization);
         let specs = config.param_specs()?;
         if specs.len() != params.len() {
             return Err(PolicyError::Config {
@@ -119,6 +130,7 @@ impl PolicyNet {
         Ok(Self {
             config: config.clone(),
             normalization,
+            inputs,
             device: Cpu::default(),
             conv,
             lidar,
@@ -136,12 +148,31 @@ impl PolicyNet {
         &self.normalization
     }
 
-    /// Replaces the input normalisation (checked).
+    /// Replaces the input normalisation (checked): the image input's normaliser (when it is
+    /// raw bytes) and the `lidar` feature's.
     pub fn set_normalization(
         &mut self,
         normalization: InputNormalization,
     ) -> Result<(), PolicyError> {
         normalization.validate()?;
+        self.inputs = self.inputs.with_normalization(&normalization);
+        self.normalization = normalization;
+        Ok(())
+    }
+
+    /// The observation features the network reads, with their normalisers.
+    pub fn inputs(&self) -> &InputLayout {
+        &self.inputs
+    }
+
+    /// Reads the features `specs` (in the config's `inputs` order, with the config's kinds and
+    /// shapes), e.g. a dataset's: their dtypes and normalisers replace the assumed ones, and
+    /// [`PolicyNet::normalization`] follows.
+    pub fn set_inputs(&mut self, specs: &[cavenav_core::FeatureSpec]) -> Result<(), PolicyError> {
+        let inputs = InputLayout::new(&self.config, specs)?;
+        let normalization = inputs.normalization(&self.normalization);
+        normalization.validate()?;
+        self.inputs = inputs;
         self.normalization = normalization;
         Ok(())
     }

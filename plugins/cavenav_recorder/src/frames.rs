@@ -210,6 +210,17 @@ impl EpisodeFrames {
         column.as_f32()?.get(t * spec.elements()..(t + 1) * spec.elements())
     }
 
+    /// Frame `t` of the observation `name`, whatever its dtype (what a trainer feeds to
+    /// `cavenav_policy::InputLayout::push`); `None` if there is no such frame or feature.
+    pub fn value(&self, name: &str, t: usize) -> Option<FeatureValue<'_>> {
+        let (spec, column) = self.feature(name)?;
+        let range = t * spec.elements()..(t + 1) * spec.elements();
+        match column {
+            FeatureColumn::U8(v) => v.get(range).map(FeatureValue::U8),
+            FeatureColumn::F32(v) => v.get(range).map(FeatureValue::F32),
+        }
+    }
+
     fn feature(&self, name: &str) -> Option<(&FeatureSpec, &FeatureColumn)> {
         let i = self.specs.iter().position(|s| s.name == name)?;
         Some((&self.specs[i], &self.columns[i]))
@@ -277,6 +288,9 @@ mod tests {
         assert_eq!(frames.u8_frame("camera", 1).unwrap().len(), 64 * 64 * 3);
         assert!(frames.f32_frame("lidar", 3).is_none());
         assert!(frames.u8_frame("lidar", 0).is_none(), "wrong dtype reads as None");
+        assert_eq!(frames.value("lidar", 1), Some(FeatureValue::F32(&[1.0; 20])));
+        assert_eq!(frames.value("camera", 0), Some(FeatureValue::U8(&image)));
+        assert!(frames.value("lidar", 3).is_none() && frames.value("beacon", 0).is_none());
         assert_eq!(frames.target(0), Some(Action::Left));
         assert_eq!(frames.frame_index(), [0, 1, 2]);
     }
