@@ -3,7 +3,7 @@
 //! `cargo run --release --example debug_expert -- SUITE EPISODE FROM TO EVERY [PRESET] [MAP_OUT]`
 //! prints pose, action, perceived goal and LiDAR every `EVERY` ticks from `FROM` to `TO`; with
 //! `MAP_OUT` it also writes the map as text with the visited cells marked (`o`, `S` start,
-//! `G` goal).
+//! `G` goal). It prints the goal cell and the episode's outcome first.
 use bevy_ecs::prelude::*;
 use cavenav::prelude::*;
 use cavenav::sim::RunSpec;
@@ -31,6 +31,9 @@ fn main() {
         let world = run.app_mut().world_mut();
         if map.is_none() {
             map = world.query::<&CaveMap>().iter(world).next().cloned();
+            if let Some(m) = &map {
+                println!("start {:?} heading {} goal cell {:?}", m.start, m.start_heading_deg, m.goal());
+            }
         }
         if let Ok(p) = world.query_filtered::<&Pose, With<Agent>>().single(world) {
             visited.push(p.position);
@@ -59,6 +62,9 @@ fn main() {
         println!("{t} pos {:.2},{:.2} h {} act {:?} goal {:?} lidar {}", p.position.x, p.position.y, p.heading_deg, a, scratch.goal, r.join(" "));
     }
     println!("forward {} left {} right {} turn reversals {flips}", counts[0], counts[1], counts[2]);
+    if let Some(ended) = run.into_results().first() {
+        println!("ended: {ended:?}");
+    }
     if let (Some(out), Some(map)) = (a.get(7), map) {
         let (w, h) = (map.width() as usize, map.height() as usize);
         let mut grid: Vec<Vec<char>> = (0..h)

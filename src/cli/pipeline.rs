@@ -42,8 +42,11 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "runs/pipeline", value_name = "DIR")]
     pub out: PathBuf,
     /// Expert demonstrations: `suite=episodes`, comma-separated (never the evaluation's test
-    /// maps; caves episodes are about 3x longer than winding ones).
-    #[arg(long, default_value = "random=150,caves=40", value_name = "SUITE=N,...")]
+    /// maps). Caves are left out by default: there the expert follows the wall, on winding maps
+    /// it heads for the farthest opening, and one memoryless network cannot tell which to copy
+    /// (with both mixed in, BC did worse on `random` in our runs); `caves` is evaluated as a family the
+    /// network never saw.
+    #[arg(long, default_value = "random=200", value_name = "SUITE=N,...")]
     pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
     #[arg(long, default_value_t = 0.2, value_name = "RATE")]
@@ -53,7 +56,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "fast", value_name = "NAME|FILE")]
     pub model_config: String,
     /// Behaviour-cloning epochs.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 6)]
     pub epochs: usize,
     /// Samples per SGD step.
     #[arg(long, default_value_t = 32)]
@@ -65,14 +68,13 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = 3)]
     pub dagger_rounds: u32,
     /// Policy rollouts of each DAgger round: `suite=episodes`, comma-separated.
-    #[arg(long, default_value = "random=40,caves=10", value_name = "SUITE=N,...")]
+    #[arg(long, default_value = "random=60", value_name = "SUITE=N,...")]
     pub rollouts: String,
     /// Fine-tuning epochs over all data after each DAgger round.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 1)]
     pub dagger_epochs: usize,
-    /// SGD learning rate of DAgger's fine-tuning (smaller than BC's: each round starts from a
-    /// trained network, and a large step undoes what it knew).
-    #[arg(long, default_value_t = 0.01)]
+    /// SGD learning rate of DAgger's fine-tuning (each round starts from the last network).
+    #[arg(long, default_value_t = 0.02)]
     pub dagger_lr: f32,
     /// Validation episodes per rollout suite on which every DAgger round's network is scored;
     /// the best one becomes `dagger.safetensors` (0: keep the last round).

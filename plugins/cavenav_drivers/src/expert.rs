@@ -17,6 +17,9 @@
 //!    heads for the far end and cuts corners; at a fork it takes the branch on the followed side
 //!    (a wall follower's rule with a long look-ahead); at a dead end it turns away in place.
 //! 4. Turn toward the chosen direction when it is more than half a turn step away; else forward.
+//! 5. A forward step that would touch a wall (as the sensors show it) before the goal is
+//!    refused, whatever rules 2-4 said: the expert turns away from that wall instead. Turning in
+//!    place never touches anything, so the expert does not crash where it sees the wall.
 
 use bevy_ecs::prelude::*;
 use cavenav_core::{
@@ -38,11 +41,21 @@ pub struct GoalSighting {
 /// (x forward, y right) and the goal, if in view.
 #[derive(Clone, Debug, Default)]
 pub struct Perception {
-    /// Points on walls (and the goal), agent frame.
+    /// Points on walls and on the goal (everything that stops the body), agent frame.
     pub obstacles: Vec<Vec2>,
+    /// The points of [`Perception::obstacles`] that are not the goal: the camera's grey columns
+    /// and the LiDAR hits that no red column explains.
+    pub walls: Vec<Vec2>,
+    /// Points on the goal's face: the camera's red columns.
+    pub goal_points: Vec<Vec2>,
     /// The goal, when some camera column shows it.
     pub goal: Option<GoalSighting>,
 }
+
+/// A LiDAR hit this close to a red camera point is taken to be on the goal (the LiDAR cannot
+/// tell the goal from a wall; the camera's columns are ~1.9 degrees apart and its distances
+/// are rounded to 12.4 / 510 cells).
+const SAME_POINT: f32 = 0.15;
 
 fn unit(deg: f32) -> Vec2 {
     let (s, c) = deg.to_radians().sin_cos();
@@ -52,6 +65,8 @@ fn unit(deg: f32) -> Vec2 {
 /// Reads obstacles and the goal out of a LiDAR scan and a camera image.
 pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perception) {
     out.obstacles.clear();
+    out.walls.clear();
+    out.goal_points.clear();
     out.goal = None;
     let l = &preset.lidar;
     let n = lidar.ranges.len();
@@ -61,8 +76,10 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
             out.obstacles.push(unit(a) * r);
         }
     }
+    let lidar_hits = out.obstacles.len();
     let c = &preset.camera;
     if camera.width == 0 || camera.height == 0 {
+        out.walls.extend_from_slice(&out.obstacles);
         return;
     }
     let row = camera.height / 2;
@@ -80,11 +97,24 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
             continue; // nothing within range (or exactly at it): no obstacle seen
         }
         let d = c.max_range * (1.0 - value as f32 / 255.0);
-        out.obstacles.push(unit(a) * d);
+        let point = unit(a) * d;
+        out.obstacles.push(point);
         if goal {
+            out.goal_points.push(point);
             sum_bearing += a;
             count += 1;
             nearest = nearest.min(d);
+        } else {
+            out.walls.push(point);
+        }
+    }
+    // LiDAR hits last: a hit on the goal's face has a red camera point beside it.
+    let goal_points = &out.goal_points;
+    let on_goal = |p: &Vec2| goal_points.iter().any(|g| g.distance_squared(*p) < SAME_POINT * SAME_POINT);
+    for i in 0..lidar_hits {
+        let p = out.obstacles[i];
+        if !on_goal(&p) {
+            out.walls.push(p);
         }
     }
     if count > 0 {
@@ -115,7 +145,8 @@ pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32
 /// Turning back right after a turn the other way is refused: the sampled rays see a wall a
 /// little differently at each heading, and without this rule two headings 5 degrees apart can
 /// each point at the other forever. The agent steps forward instead when it safely can, which
-/// changes the view; otherwise it keeps turning the way it was.
+/// changes the view; otherwise it keeps turning the way it was. Every forward step passes the
+/// contact guard of rule 5 (module doc) last.
 pub fn expert_action(
     lidar: &Lidar,
     camera: &Camera,
@@ -129,14 +160,44 @@ pub fn expert_action(
         (Action::Left, Action::Right) | (Action::Right, Action::Left)
     );
     if !reverses {
-        return proposed;
+        return guard_forward(proposed, scratch, preset);
     }
     let radius = preset.agent.radius;
     let step = preset.agent.forward_step;
-    if free_length(&scratch.obstacles, Vec2::X, radius + 0.05, 2.0 * step) >= 2.0 * step {
+    let action = if free_length(&scratch.obstacles, Vec2::X, radius + 0.05, 2.0 * step) >= 2.0 * step {
         Action::Forward
     } else {
         previous
+    };
+    guard_forward(action, scratch, preset)
+}
+
+/// Slack, in cells, of [`guard_forward`]'s contact test: the camera's distances are rounded to
+/// 12.4 / 510 cells, and its columns sample a wall's face only so densely.
+const GUARD_SLACK: f32 = 0.03;
+
+/// The last word on a forward step: refused when it would bring the body onto a wall (as the
+/// sensors show it) before it touches the goal. The expert turns away from that wall instead;
+/// turning in place never touches anything.
+fn guard_forward(action: Action, p: &Perception, preset: &Preset) -> Action {
+    if action != Action::Forward {
+        return action;
+    }
+    let radius = preset.agent.radius;
+    let reach = preset.agent.forward_step + GUARD_SLACK;
+    let wall = free_length(&p.walls, Vec2::X, radius, reach);
+    if wall >= reach || free_length(&p.goal_points, Vec2::X, radius, reach) + GUARD_SLACK < wall {
+        return action;
+    }
+    // The wall point that blocks first is the one nearest ahead within the body's width.
+    let blocker = p
+        .walls
+        .iter()
+        .filter(|w| w.x > 0.0 && w.y.abs() < radius)
+        .min_by(|a, b| a.x.total_cmp(&b.x));
+    match blocker {
+        Some(w) if w.y > 0.0 => Action::Left,
+        _ => Action::Right,
     }
 }
 
@@ -319,6 +380,75 @@ pub fn decide_expert(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A blank paper-sized camera whose middle row shows the goal, red, at `distance` in
+    /// columns `cols`.
+    fn camera_with_goal(preset: &Preset, cols: std::ops::Range<u32>, distance: f32) -> Camera {
+        let (w, h) = (preset.camera.width, preset.camera.height);
+        let mut camera = Camera { width: w, height: h, pixels: vec![0; (w * h * 3) as usize] };
+        let shade = (255.0 * (1.0 - distance / preset.camera.max_range) + 0.5) as u8;
+        for col in cols {
+            camera.pixels[((h / 2 * w + col) * 3) as usize] = shade;
+        }
+        camera
+    }
+
+    #[test]
+    fn lidar_hits_on_the_goal_are_not_walls() {
+        let preset = Preset::paper();
+        let mut ranges = vec![preset.lidar.max_range; 20];
+        // Rays 9 and 10 (-4.7 and +4.7 degrees) hit the goal, 2 cells ahead; ray 0 (-90
+        // degrees) a wall 3 cells to the left.
+        ranges[9] = 2.0;
+        ranges[10] = 2.0;
+        ranges[0] = 3.0;
+        let lidar = Lidar { ranges, hit_goal: vec![false; 20] };
+        let camera = camera_with_goal(&preset, 29..35, 2.0);
+        let mut p = Perception::default();
+        perceive(&lidar, &camera, &preset, &mut p);
+        assert_eq!(p.goal_points.len(), 6);
+        assert_eq!(p.obstacles.len(), 9, "3 LiDAR hits and 6 red columns");
+        assert_eq!(p.walls.len(), 1, "{:?}", p.walls);
+        assert!((p.walls[0] - Vec2::new(0.0, -3.0)).length() < 1e-5, "{:?}", p.walls);
+        let goal = p.goal.expect("the red columns are the goal");
+        assert!(goal.bearing_deg.abs() < 2.0 && (goal.distance - 2.0).abs() < 0.03, "{goal:?}");
+    }
+
+    #[test]
+    fn a_forward_step_onto_a_wall_is_refused() {
+        let preset = Preset::paper();
+        // A wall face across the path, 1.05 ahead of the centre: the next 0.1 step touches it.
+        let face: Vec<Vec2> = (-10..=10).map(|i| Vec2::new(1.05, i as f32 * 0.1)).collect();
+        let p = Perception { obstacles: face.clone(), walls: face, ..Default::default() };
+        assert_ne!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        // Turns are never refused.
+        assert_eq!(guard_forward(Action::Left, &p, &preset), Action::Left);
+        // Only the right half of the face: turn left, away from it.
+        let right: Vec<Vec2> = (2..=10).map(|i| Vec2::new(1.05, i as f32 * 0.1)).collect();
+        let p = Perception { obstacles: right.clone(), walls: right, ..Default::default() };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Left);
+        // 1.2 ahead there is room for the step.
+        let far: Vec<Vec2> = (-10..=10).map(|i| Vec2::new(1.2, i as f32 * 0.1)).collect();
+        let p = Perception { obstacles: far.clone(), walls: far, ..Default::default() };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+    }
+
+    #[test]
+    fn a_step_that_touches_the_goal_first_is_allowed() {
+        let preset = Preset::paper();
+        // The goal's face 1.02 ahead (-0.4..0.4 across), walls beside it 0.95 ahead (0.5..1.0
+        // across, reached after 0.08): the goal is touched first, on this very step.
+        let goal: Vec<Vec2> = (-4..=4).map(|i| Vec2::new(1.02, i as f32 * 0.1)).collect();
+        let walls: Vec<Vec2> =
+            (5..=10).flat_map(|i| [Vec2::new(0.95, i as f32 * 0.1), Vec2::new(0.95, -i as f32 * 0.1)]).collect();
+        let obstacles = goal.iter().chain(&walls).copied().collect();
+        let p = Perception { obstacles, walls: walls.clone(), goal_points: goal, goal: None };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        // With the goal further than the walls, the same step is refused.
+        let goal: Vec<Vec2> = (-4..=4).map(|i| Vec2::new(1.3, i as f32 * 0.1)).collect();
+        let p = Perception { obstacles: walls.clone(), walls, goal_points: goal, goal: None };
+        assert_ne!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+    }
 
     #[test]
     fn free_length_stops_at_a_wall_ahead() {

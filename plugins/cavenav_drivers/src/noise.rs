@@ -61,10 +61,10 @@ pub fn perturb_actions(
         if episode.status != EpisodeStatus::Running {
             continue;
         }
-        if let Some(random) = noise.action(episode.seed, episode.steps) {
-            if *action != random {
-                *action = random;
-            }
+        if let Some(random) = noise.action(episode.seed, episode.steps)
+            && *action != random
+        {
+            *action = random;
         }
     }
 }

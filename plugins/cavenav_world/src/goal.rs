@@ -1,42 +1,74 @@
 //! Goal placement: one free cell drawn uniformly, as the authors do, among the cells the body
-//! can touch from the start.
+//! can touch from the start, except those the body would touch at once.
 
 use cavenav_core::{episode_rng, CaveMap, Cell, SeedStream};
-use glam::UVec2;
+use glam::{UVec2, Vec2};
 
 use crate::rng::below;
 use crate::{touchable_cells, WorldError};
+
+/// Gap, in cells, kept between the body at the start and the goal cell: a goal cell lies
+/// farther than `radius + GOAL_MIN_GAP` from the start position (measured to the nearest point
+/// of the cell's square).
+const GOAL_MIN_GAP: f32 = 2.0;
+
+/// Squared distance from `p` to the unit square of cell `(x, y)`.
+fn cell_distance2(p: Vec2, x: u32, y: u32) -> f32 {
+    let lo = Vec2::new(x as f32, y as f32);
+    (lo - p).max(p - (lo + Vec2::ONE)).max(Vec2::ZERO).length_squared()
+}
 
 /// Draws the goal of the episode with seed `seed` and marks it on `map` (any previous goal
 /// becomes free floor first). Returns the goal cell.
 ///
 /// The goal is uniform over the free cells that a body of `radius` cells can touch from the
-/// start (see [`touchable_cells`] for the cell-centre approximation). On winding maps that is
-/// every free cell, which is the authors' behaviour; nothing else is excluded, so the goal may
-/// even be the start cell, as in their simulator. The draw uses the `SeedStream::Goal` stream of
-/// `seed` ([`episode_rng`]), so the same seed and map give the same goal.
+/// start (see [`touchable_cells`] for the cell-centre approximation) and that lie farther than
+/// `radius + 2` cells from the start position (to the nearest point of the cell).
+///
+/// **How this differs from the authors.** Their goal is any free cell, uniformly, so it can lie
+/// under the agent's body or within its collision probe at the start, and such an episode is
+/// won in one step without any driving (here: seed 1000, `test1`, episode 0). Those episodes
+/// measure nothing and inflate success rates, so cells within reach of the body plus 2 cells
+/// are left out: at least a short drive is always needed. On the paper's
+/// maps that excludes about 50 of the ~1700 free cells (the 7 x 7 block around the start).
+/// When no cell lies that far (a tiny hand-made map), the rule falls back to every touchable
+/// free cell rather than failing.
+///
+/// The draw uses the `SeedStream::Goal` stream of `seed` ([`episode_rng`]), so the same seed and
+/// map give the same goal.
 ///
 /// Errors: [`WorldError::BadRadius`], [`WorldError::StartTooTight`] (the body does not fit near
 /// the start), [`WorldError::NoReachableCell`].
 pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, WorldError> {
     map.clear_goal();
     let touchable = touchable_cells(map, radius)?;
-    let is_candidate = |(i, cell): (usize, &Cell)| *cell == Cell::Free && touchable[i];
-    let count = map.cells().iter().enumerate().filter(|&c| is_candidate(c)).count();
-    if count == 0 {
-        return Err(WorldError::NoReachableCell { radius });
-    }
-    let count = u32::try_from(count).map_err(|_| WorldError::NoReachableCell { radius })?;
-    let pick = below(&mut episode_rng(seed, SeedStream::Goal), count) as usize;
-    let index = map
+    let width = map.width();
+    let start = map.start;
+    let reach2 = (radius + GOAL_MIN_GAP).powi(2);
+    let touchable_free = |i: usize, cell: Cell| cell == Cell::Free && touchable[i];
+    let far = |i: usize| cell_distance2(start, i as u32 % width, i as u32 / width) > reach2;
+    let mut candidates: Vec<usize> = map
         .cells()
         .iter()
         .enumerate()
-        .filter(|&c| is_candidate(c))
-        .nth(pick)
+        .filter(|&(i, &cell)| touchable_free(i, cell) && far(i))
         .map(|(i, _)| i)
-        .ok_or(WorldError::NoReachableCell { radius })?;
-    let cell = UVec2::new(index as u32 % map.width(), index as u32 / map.width());
+        .collect();
+    if candidates.is_empty() {
+        candidates = map
+            .cells()
+            .iter()
+            .enumerate()
+            .filter(|&(i, &cell)| touchable_free(i, cell))
+            .map(|(i, _)| i)
+            .collect();
+    }
+    let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;
+    if count == 0 {
+        return Err(WorldError::NoReachableCell { radius });
+    }
+    let index = candidates[below(&mut episode_rng(seed, SeedStream::Goal), count) as usize];
+    let cell = UVec2::new(index as u32 % width, index as u32 / width);
     map.set_goal(cell);
     Ok(cell)
 }
@@ -71,24 +103,58 @@ mod tests {
         assert_eq!(map.cells().iter().filter(|c| **c == Cell::Goal).count(), 1);
     }
 
-    #[test]
-    fn goal_is_uniform_over_free_cells() {
-        // A 4 x 3 free room inside a border: 12 cells, each should come up ~1/12 of the time.
-        let mut map = CaveMap::filled(6, 5, Cell::Wall);
-        for y in 1..4 {
-            for x in 1..5 {
+    /// A free `w x h` room inside a one-cell border, start at `start`.
+    fn room(w: u32, h: u32, start: Vec2) -> CaveMap {
+        let mut map = CaveMap::filled(w + 2, h + 2, Cell::Wall);
+        for y in 1..=h {
+            for x in 1..=w {
                 map.set(x, y, Cell::Free);
             }
         }
-        map.start = Vec2::new(2.5, 2.5);
-        let mut counts = [0u32; 30];
-        for seed in 0..12_000 {
+        map.start = start;
+        map
+    }
+
+    #[test]
+    fn goal_is_uniform_over_the_cells_beyond_reach_of_the_start() {
+        // A 10 x 1 strip of free cells 1..=10 (row 1), start at the centre of cell 1: with
+        // radius 0.4 the cells whose square lies within 2.4 of (1.5, 1.5) are 1, 2 and 3
+        // (cell 3 starts at x = 3, 1.5 away; cell 4 at x = 4, exactly 2.5 > 2.4 away).
+        let mut map = room(10, 1, Vec2::new(1.5, 1.5));
+        let mut counts = [0u32; 12];
+        for seed in 0..14_000 {
             let g = place_goal(&mut map, seed, 0.4).unwrap();
-            counts[(g.y * 6 + g.x) as usize] += 1;
+            assert_eq!(g.y, 1);
+            counts[g.x as usize] += 1;
         }
-        let hit: Vec<u32> = counts.iter().copied().filter(|&c| c > 0).collect();
-        assert_eq!(hit.len(), 12);
-        assert!(hit.iter().all(|&c| (850..1150).contains(&c)), "{counts:?}");
+        assert_eq!(&counts[..4], &[0, 0, 0, 0], "too near the start: {counts:?}");
+        // 7 cells (4..=10), each ~2000 times.
+        assert!(counts[4..11].iter().all(|&c| (1800..2200).contains(&c)), "{counts:?}");
+    }
+
+    #[test]
+    fn the_goal_is_never_within_reach_of_the_body_at_the_start() {
+        // The paper's maps and body: no goal cell within radius + 2 of the start, so no episode
+        // is won before the agent drives (the authors' uniform draw allows it).
+        let preset = Preset::paper();
+        let radius = preset.agent.radius;
+        for map_seed in [17, 20, 26] {
+            let mut map = generate_winding(&preset, map_seed).unwrap().map;
+            for seed in 0..400 {
+                let g = place_goal(&mut map, seed, radius).unwrap();
+                let d = cell_distance2(map.start, g.x, g.y).sqrt();
+                assert!(d > radius + GOAL_MIN_GAP, "map {map_seed}, seed {seed}: goal {g} at {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_room_too_small_for_the_gap_still_gets_a_goal() {
+        // 3 x 3 room: every cell is within reach of the start; fall back to any free cell.
+        let mut map = room(3, 3, Vec2::new(2.5, 2.5));
+        let goals: std::collections::BTreeSet<_> =
+            (0..300).map(|seed| place_goal(&mut map, seed, 0.4).unwrap().to_array()).collect();
+        assert_eq!(goals.len(), 9, "{goals:?}");
     }
 
     #[test]
