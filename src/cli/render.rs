@@ -131,8 +131,13 @@ fn dump_frame(
     let world = run.app_mut().world_mut();
     let mut q = world.query_filtered::<(bevy_ecs::entity::Entity, &Camera), With<Agent>>();
     let (agent, camera) = q.single(world).expect("render runs one agent");
+    let camera = camera.clone();
     let cam_file = args.out.join(format!("camera_{step:05}.png"));
-    camera_image(camera, args.scale)
+    let image = match gpu_frame(world, pose, &camera)? {
+        Some(frame) => frame,
+        None => camera,
+    };
+    camera_image(&image, args.scale)
         .save(&cam_file)
         .with_context(|| format!("cannot write {}", cam_file.display()))?;
     let top_file = args.out.join(format!("topdown_{step:05}.png"));
@@ -146,6 +151,24 @@ fn dump_frame(
         .save(&top_file)
         .with_context(|| format!("cannot write {}", top_file.display()))?;
     Ok(())
+}
+
+/// With the GPU backend active, the camera frame rendered offscreen on the GPU at `pose`
+/// (into a texture, copied out: `GpuSensors::frames`), checked against what the cast read
+/// back into the component; `None` on the CPU backend.
+fn gpu_frame(world: &mut bevy_ecs::world::World, pose: Pose, sensed: &Camera) -> Result<Option<Camera>> {
+    let on_gpu = world.get_resource::<cavenav_sensors::SensorBackend>() == Some(&cavenav_sensors::SensorBackend::Gpu);
+    let Some(mut gpu) = world.get_resource_mut::<cavenav_gpu::GpuSensors>().filter(|_| on_gpu) else {
+        return Ok(None);
+    };
+    // One environment: its map is slot 0.
+    let frames = gpu.frames(&[cavenav_gpu::AgentPose { map: 0, pose }]).context("GPU frame dump")?;
+    let frame = frames.into_iter().next().context("the GPU returned no frame")?;
+    let camera = Camera { width: frame.width(), height: frame.height(), pixels: frame.into_raw() };
+    if camera != *sensed {
+        tracing::warn!("the GPU's offscreen frame differs from the camera it cast this tick");
+    }
+    Ok(Some(camera))
 }
 
 /// Sets `agent`'s pose without marking it changed; returns the pose it had.

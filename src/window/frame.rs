@@ -86,9 +86,12 @@ pub fn compose(session: &TeleopSession, layout: &FrameLayout) -> RgbaCanvas {
     if let Err(e) = cavenav_sensors::scan_lidar(view.map, &view.pose, &preset.lidar, &mut lidar) {
         tracing::error!("window: cannot scan the LiDAR: {e}");
     }
-    // The sensors' overlay hook: the built-in LiDAR's overlay (the session does not expose
-    // its agent entity, so plugin sensors' overlays cannot be drawn here yet).
-    let sensors = |canvas: &mut dyn OverlayCanvas| draw_lidar_rays(canvas, &view.pose, &lidar, &preset.lidar);
+    // The sensors' overlays: the LiDAR's rays cast from the pose shown, then every other
+    // registered sensor's own overlay (plugin sensors included).
+    let sensors = |canvas: &mut dyn OverlayCanvas| {
+        draw_lidar_rays(canvas, &view.pose, &lidar, &preset.lidar);
+        session.draw_overlays(canvas, |name| name != "lidar");
+    };
     let overlay = Overlay { pose: view.pose, lidar: Some(&lidar), path: &[] };
     blit(&mut canvas, &top_down_with(view.map, &overlay, &sensors, preset, layout.cell_px), layout.map_origin);
     draw_hud(&mut canvas, session, layout);

@@ -105,8 +105,16 @@ impl SensorOverlays {
 
     /// Draws every overlay of `agent` on `canvas`, in registration order.
     pub fn draw(&self, agent: EntityRef<'_>, canvas: &mut dyn OverlayCanvas) {
-        for (_, overlay) in &self.entries {
-            overlay(agent, canvas);
+        self.draw_where(agent, canvas, |_| true);
+    }
+
+    /// Draws the overlays whose feature name `keep` accepts, in registration order (a view
+    /// that draws one sensor its own way skips that one).
+    pub fn draw_where(&self, agent: EntityRef<'_>, canvas: &mut dyn OverlayCanvas, keep: impl Fn(&str) -> bool) {
+        for (name, overlay) in &self.entries {
+            if keep(name) {
+                overlay(agent, canvas);
+            }
         }
     }
 }

@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
-use cavenav_core::{
+use cavenav_core::{OverlayCanvas, SensorOverlays, 
     Agent, CaveMap, Driver, Episode, InEnv, Lidar, ObservationFeatures, Outcome, Pose, Preset, SimTick,
 };
 use cavenav_judge::EpisodeLog;
@@ -230,6 +230,7 @@ impl TeleopSession {
         app.add_plugins(RecorderPlugin::new(writer).map_err(dataset_error)?);
         app.add_plugins(TeleopPlugin);
         app.insert_resource(model.clone());
+        SensorOverlays::init(app.world_mut());
         if driver == SessionDriver::Person {
             app.insert_resource(training);
         }
@@ -373,6 +374,16 @@ impl TeleopSession {
             last_loss: self.last_loss,
             training: self.trainer.running().map(|(round, _)| round),
             driver: self.driver,
+        }
+    }
+
+    /// Draws the overlays of the agent's sensors that `keep` accepts (by feature name), as
+    /// registered with `SensorAppExt::add_sensor_overlay`: how plugin sensors appear in the
+    /// window.
+    pub fn draw_overlays(&self, canvas: &mut dyn OverlayCanvas, keep: impl Fn(&str) -> bool) {
+        let world = self.app.world();
+        if let (Some(overlays), Ok(agent)) = (world.get_resource::<SensorOverlays>(), world.get_entity(self.agent)) {
+            overlays.draw_where(agent, canvas, keep);
         }
     }
 
