@@ -136,11 +136,7 @@ pub fn run(args: CollectArgs) -> Result<()> {
     let preset = assets::load_preset(&args.preset)?;
     super::check_sensors(super::resolve_sensors(args.sensors, &preset))?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
-    anyhow::ensure!(
-        (0.0..=1.0).contains(&args.noise),
-        "--noise must be in [0, 1] (a share of windows), not {}",
-        args.noise
-    );
+    check_noise(args.noise)?;
     let policy = match (&args.model, args.driver) {
         (Some(path), DemoDriver::Policy) => Some(super::eval::load_model(path, &preset)?),
         (None, DemoDriver::Policy) => bail!("--driver policy needs --model FILE"),
@@ -154,6 +150,12 @@ pub fn run(args: CollectArgs) -> Result<()> {
     }
     let seconds = started.elapsed().as_secs_f64();
     print_summary(&args, &collected, seconds)
+}
+
+/// `--noise` is a share of windows.
+pub(crate) fn check_noise(rate: f32) -> Result<()> {
+    anyhow::ensure!((0.0..=1.0).contains(&rate), "--noise must be in [0, 1] (a share of windows), not {rate}");
+    Ok(())
 }
 
 /// Runs one suite's episodes with the recorder on, and closes the recorder.

@@ -145,11 +145,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     for (flag, lr) in [("--lr", args.lr), ("--dagger-lr", args.dagger_lr)] {
         ensure!(lr.is_finite() && lr > 0.0, "{flag} must be a positive number, not {lr}");
     }
-    ensure!(
-        (0.0..=1.0).contains(&args.noise),
-        "--noise must be in [0, 1] (a share of windows), not {}",
-        args.noise
-    );
+    super::collect::check_noise(args.noise)?;
     let demos = parse_counts("--demos", &args.demos)?;
     let rollouts = parse_counts("--rollouts", &args.rollouts)?;
     let started = Instant::now();
