@@ -142,9 +142,8 @@ struct NamedReport<'a> {
 /// Runs `cavenav pipeline`.
 pub fn run(args: PipelineArgs) -> Result<()> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
-    for (flag, lr) in [("--lr", args.lr), ("--dagger-lr", args.dagger_lr)] {
-        ensure!(lr.is_finite() && lr > 0.0, "{flag} must be a positive number, not {lr}");
-    }
+    super::train::check_lr("--lr", args.lr)?;
+    super::train::check_lr("--dagger-lr", args.dagger_lr)?;
     super::collect::check_noise(args.noise)?;
     let demos = parse_counts("--demos", &args.demos)?;
     let rollouts = parse_counts("--rollouts", &args.rollouts)?;

@@ -78,11 +78,7 @@ pub struct TrainArgs {
 pub fn run(args: TrainArgs) -> Result<()> {
     ensure!(args.epochs >= 1, "--epochs must be at least 1");
     ensure!(args.batch >= 1, "--batch must be at least 1");
-    ensure!(
-        args.lr.is_finite() && args.lr > 0.0,
-        "--lr must be a positive number, not {}",
-        args.lr
-    );
+    check_lr("--lr", args.lr)?;
     ensure!(
         (0.0..1.0).contains(&args.val),
         "--val must be in [0, 1) (a share of the episodes), not {}",
@@ -174,6 +170,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
         outputs.plot.display(),
         outputs.metrics.display()
     );
+    Ok(())
+}
+
+/// A learning rate flag must be a positive number.
+pub(crate) fn check_lr(flag: &str, lr: f32) -> Result<()> {
+    ensure!(lr.is_finite() && lr > 0.0, "{flag} must be a positive number, not {lr}");
     Ok(())
 }
 
