@@ -89,6 +89,33 @@ fn eval_with_a_policy_writes_a_report() {
 }
 
 #[test]
+fn render_with_a_policy_dumps_the_episode_eval_scores() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = saved_model(dir.path(), &small_config(), 1);
+    let preset = short_preset(dir.path());
+    let (model, preset) = (model.to_str().unwrap(), preset.to_str().unwrap());
+    let json = dir.path().join("report.json");
+    let common = ["--driver", "policy", "--model", model, "--suite", "test1", "--preset", preset];
+    let eval = [&["eval", "--episodes", "1", "--json", json.to_str().unwrap()], &common[..]].concat();
+    assert!(cavenav(&eval).status.success());
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let steps = report["suites"][0]["results"][0]["steps"].as_u64().unwrap();
+    let frames = dir.path().join("frames");
+    let render = [&["render", "--episode", "0", "--steps", "100", "--out", frames.to_str().unwrap()], &common[..]].concat();
+    let out = cavenav(&render);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "render failed: {stderr}");
+    assert!(stderr.contains(&format!("after {steps} steps")), "eval said {steps} steps; render: {stderr}");
+    let cameras = std::fs::read_dir(&frames).unwrap().filter(|e| {
+        e.as_ref().unwrap().file_name().to_string_lossy().starts_with("camera_")
+    });
+    assert_eq!(cameras.count() as u64, steps, "one camera frame per step");
+    // Without a model, a clear error.
+    let err = fails(&["render", "--driver", "policy", "--suite", "test1", "--out", frames.to_str().unwrap()]);
+    assert!(err.contains("--model"), "{err}");
+}
+
+#[test]
 fn model_is_required_with_policy_and_refused_otherwise() {
     let err = fails(&["eval", "--driver", "policy", "--suite", "test1", "--episodes", "1"]);
     assert!(err.contains("--model"), "{err}");

@@ -85,7 +85,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     super::check_sensors(sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
-    let policy = policy_plugin(args, &preset)?;
+    let policy = policy_plugin(args.driver, args.model.as_deref(), args.nudge_oscillation, &preset)?;
     let policy_info = args.model.as_deref().map(|path| policy_info(path, args.nudge_oscillation)).transpose()?;
     let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
     if let Some(shard) = args.shard {
@@ -147,20 +147,25 @@ fn policy_info(path: &Path, nudge_oscillation: bool) -> Result<PolicyInfo> {
 
 /// The model and driver plugin of `--driver policy` (`None` for other drivers, which must not
 /// be given `--model` or `--nudge-oscillation`).
-fn policy_plugin(args: &EvalArgs, preset: &Preset) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
-    let Some(path) = &args.model else {
-        ensure!(args.driver != DriverArg::Policy, "--driver policy needs --model FILE");
-        ensure!(!args.nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
+pub(crate) fn policy_plugin(
+    driver: DriverArg,
+    model: Option<&Path>,
+    nudge_oscillation: bool,
+    preset: &Preset,
+) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
+    let Some(path) = model else {
+        ensure!(driver != DriverArg::Policy, "--driver policy needs --model FILE");
+        ensure!(!nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
         return Ok(None);
     };
-    if args.driver != DriverArg::Policy {
+    if driver != DriverArg::Policy {
         bail!(
             "--model is only used with --driver policy (the driver is {})",
-            cavenav_core::Driver::from(args.driver).name()
+            cavenav_core::Driver::from(driver).name()
         );
     }
     let model = load_model(path, preset)?;
-    let settings = PolicyDriverSettings { nudge_oscillation: args.nudge_oscillation, ..Default::default() };
+    let settings = PolicyDriverSettings { nudge_oscillation, ..Default::default() };
     Ok(Some((model, PolicyDriverPlugin { settings })))
 }
 

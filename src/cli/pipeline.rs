@@ -56,7 +56,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "fast", value_name = "NAME|FILE")]
     pub model_config: String,
     /// Behaviour-cloning epochs.
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 10)]
     pub epochs: usize,
     /// Samples per SGD step.
     #[arg(long, default_value_t = 32)]
@@ -174,6 +174,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
+        class_weights: Vec::new(),
         seed: args.seed,
         val: 0.05,
         out: layout.bc.clone(),
@@ -197,6 +198,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
             epochs: args.dagger_epochs,
             batch: args.batch,
             lr: args.dagger_lr,
+            class_weights: Vec::new(),
             seed: args.seed + u64::from(round),
             val: 0.05,
             out: next.clone(),

@@ -27,6 +27,12 @@ pub struct RenderArgs {
     /// Who drives.
     #[arg(long, value_enum, default_value = "expert")]
     pub driver: DriverArg,
+    /// The network that drives with `--driver policy` (a checkpoint, as in `cavenav eval`).
+    #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
+    pub model: Option<PathBuf>,
+    /// With `--driver policy`: the authors' oscillation nudge (as in `cavenav eval`).
+    #[arg(long)]
+    pub nudge_oscillation: bool,
     /// Frames to dump at most (the episode may end sooner).
     #[arg(long, default_value_t = 200)]
     pub steps: u32,
@@ -61,11 +67,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     ensure!(args.every >= 1, "--every must be at least 1");
     ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
     ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
-    anyhow::ensure!(
-        args.driver != DriverArg::Policy,
-        "--driver policy needs a model, which `cavenav render` does not load yet: use `cavenav eval --driver policy --model FILE`"
-    );
     let preset = assets::load_preset(&args.preset)?;
+    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), args.nudge_oscillation, &preset)?;
     let suite = match (&args.suite, &args.map) {
         (Some(name), None) => suites::resolve_suite(name, &preset)?,
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
@@ -90,6 +93,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
             cavenav_sensors::SensorReadback::BOTH;
         // Every sensor's overlay: the built-in ones unless a plugin registered others first.
         SensorOverlays::init(app.world_mut());
+        if let Some((model, plugin)) = &policy {
+            app.insert_resource(model.clone());
+            app.add_plugins(plugin.clone());
+        }
     });
     let mut path = Vec::new();
     let mut frames = 0;

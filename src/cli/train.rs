@@ -33,7 +33,7 @@ use crate::report::write_atomic;
 /// position among `--data` takes the bits above).
 const EPISODE_KEY_BITS: u32 = 40;
 /// Samples per forward pass when measuring the validation set.
-const EVAL_BATCH: usize = 256;
+const EVAL_BATCH: usize = 64;
 /// Points per epoch of the per-step curve in the plot (steps are averaged in windows).
 const CURVE_POINTS_PER_EPOCH: usize = 200;
 
@@ -62,6 +62,10 @@ pub struct TrainArgs {
     /// SGD learning rate (the paper: 0.01).
     #[arg(long, default_value_t = 0.01)]
     pub lr: f32,
+    /// Weight of each action class (forward,left,right) in the cross-entropy, e.g. `1,2,2` to
+    /// count a missed turn twice (default: all 1, as the paper).
+    #[arg(long, value_name = "F,L,R", value_delimiter = ',')]
+    pub class_weights: Vec<f32>,
     /// Seed of the initial weights, the validation split and the shuffles.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -79,6 +83,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     ensure!(args.epochs >= 1, "--epochs must be at least 1");
     ensure!(args.batch >= 1, "--batch must be at least 1");
     check_lr("--lr", args.lr)?;
+    check_class_weights(&args.class_weights)?;
     ensure!(
         (0.0..1.0).contains(&args.val),
         "--val must be in [0, 1) (a share of the episodes), not {}",
@@ -176,6 +181,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
 /// A learning rate flag must be a positive number.
 pub(crate) fn check_lr(flag: &str, lr: f32) -> Result<()> {
     ensure!(lr.is_finite() && lr > 0.0, "{flag} must be a positive number, not {lr}");
+    Ok(())
+}
+
+/// `--class-weights`: none, or one positive number per action (forward, left, right).
+pub(crate) fn check_class_weights(weights: &[f32]) -> Result<()> {
+    ensure!(
+        weights.is_empty() || (weights.len() == 3 && weights.iter().all(|w| w.is_finite() && *w > 0.0)),
+        "--class-weights must be three positive numbers (forward,left,right), not {weights:?}"
+    );
     Ok(())
 }
 
@@ -442,9 +456,7 @@ struct Batch {
 impl Batch {
     /// Empty buffers for the frames' layout.
     fn for_frames(frames: &Frames) -> Self {
-        let mut rows = frames.rows.clone();
-        rows.clear();
-        Self { rows, labels: Vec::new() }
+        Self { rows: frames.rows.empty_like(), labels: Vec::new() }
     }
 
     fn fill(&mut self, frames: &Frames, indices: &[usize]) {
@@ -510,7 +522,7 @@ impl Trainer<'_> {
         let window = steps.div_ceil(CURVE_POINTS_PER_EPOCH);
         let bar = progress(steps as u64, &format!("epoch {epoch}"));
         let started = Instant::now();
-        let optimiser = TrainConfig { learning_rate: args.lr };
+        let optimiser = TrainConfig { learning_rate: args.lr, class_weights: args.class_weights.clone() };
         let (mut batch, mut loss_sum, mut correct, mut seen) = (Batch::for_frames(self.frames), 0.0f64, 0usize, 0usize);
         let mut window_sum = (0.0f64, 0usize);
         for (step, indices) in order.chunks(args.batch).enumerate() {
@@ -589,6 +601,9 @@ impl Trainer<'_> {
         put("epochs_planned", args.epochs.to_string());
         put("batch", args.batch.to_string());
         put("lr", args.lr.to_string());
+        if !args.class_weights.is_empty() {
+            put("class_weights", format!("{:?}", args.class_weights));
+        }
         put("seed", args.seed.to_string());
         put("trainer", format!("cavenav {}", env!("CARGO_PKG_VERSION")));
         if let Some(m) = last {

@@ -13,9 +13,10 @@
 //! 2. Goal in view: head straight for it when the body fits along the way (a tight margin, so a
 //!    goal against a wall can be touched); otherwise keep exploring until the angle opens up.
 //! 3. Otherwise explore: among the directions along which the body (with a wide margin) reaches
-//!    nearly as far as along any, take the one nearest the followed side. In a corridor that
-//!    heads for the far end and cuts corners; at a fork it takes the branch on the followed side
-//!    (a wall follower's rule with a long look-ahead); at a dead end it turns away in place.
+//!    nearly as far as along any, take the opening (a run of such directions) nearest the
+//!    followed side and aim at its middle. In a corridor that heads for the far end and cuts
+//!    corners; at a fork it takes the branch on the followed side (a wall follower's rule with
+//!    a long look-ahead); at a dead end it turns away in place.
 //! 4. Turn toward the chosen direction when it is more than half a turn step away; else forward.
 //! 5. A forward step that would touch a wall (as the sensors show it) before the goal is
 //!    refused, whatever rules 2-4 said: the expert turns away from that wall instead. Turning in
@@ -295,9 +296,13 @@ fn explore_farthest(
         // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
         return turn_away(settings.side);
     }
-    // The direction nearest the followed side among those that reach (almost) as far as any.
+    // The opening nearest the followed side: the first run of directions that reach (almost)
+    // as far as any. Aiming at its middle, not its edge, cuts the corner of a bend toward the
+    // other side instead of swinging wide along the followed wall.
     let threshold = settings.open_fraction * best;
-    let bearing = reach.iter().find(|r| r.1 >= threshold).map_or(0.0, |r| r.0);
+    let first = reach.iter().position(|r| r.1 >= threshold).unwrap_or(0);
+    let width = reach[first..].iter().take_while(|r| r.1 >= threshold).count();
+    let bearing = reach[first + width / 2].0;
     // A branch well to the followed side is taken (the wall follower's rule). Short of that,
     // keep going while straight ahead reaches as far: long straight legs, no dithering.
     let toward_side = sign * bearing;

@@ -259,6 +259,15 @@ impl InputRows {
         Self { images, vector: Vec::new(), image_len: layout.image_len(), vector_len: layout.vector_len(), len: 0 }
     }
 
+    /// No sample yet, with the sizes and image type of `self` (without copying its samples).
+    pub fn empty_like(&self) -> Self {
+        let images = match self.images {
+            ImageRows::U8(_) => ImageRows::U8(Vec::new()),
+            ImageRows::F32(_) => ImageRows::F32(Vec::new()),
+        };
+        Self { images, vector: Vec::new(), image_len: self.image_len, vector_len: self.vector_len, len: 0 }
+    }
+
     /// True when these rows were made for `layout`'s sizes and image type.
     pub fn fits(&self, layout: &InputLayout) -> bool {
         (self.image_len, self.vector_len, matches!(self.images, ImageRows::U8(_)))

@@ -9,18 +9,24 @@ use crate::PolicyError;
 use crate::input::{InputBatch, argmax};
 use crate::model::PolicyNet;
 
-/// Optimiser settings. Defaults are the paper's: SGD, learning rate 0.01, no momentum.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// Optimiser settings. Defaults are the paper's: SGD, learning rate 0.01, no momentum, every
+/// sample weighted alike.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Step size of `w -= learning_rate * grad`.
     pub learning_rate: f32,
+    /// Weight of each action class in the cross-entropy (empty: all 1). A batch's loss is
+    /// `sum_i w[label_i] * ce_i / sum_i w[label_i]`, so the weights only shift the balance
+    /// between classes, not the loss's scale.
+    pub class_weights: Vec<f32>,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             learning_rate: 0.01,
+            class_weights: Vec::new(),
         }
     }
 }
@@ -74,6 +80,14 @@ impl PolicyNet {
                 found: format!("action {bad}"),
             });
         }
+        let weights = &config.class_weights;
+        if !weights.is_empty() && (weights.len() != actions || weights.iter().any(|w| !(w.is_finite() && *w > 0.0))) {
+            return Err(PolicyError::Input {
+                what: "class weights",
+                expected: format!("{actions} positive finite numbers, one per action"),
+                found: format!("{weights:?}"),
+            });
+        }
         for p in self.params() {
             p.clear_grad();
         }
@@ -85,9 +99,13 @@ impl PolicyNet {
             .zip(labels)
             .filter(|(row, label)| argmax(row) == **label)
             .count();
+        // One-hot targets, scaled by the class weights (normalised over the batch): the
+        // cross-entropy is linear in the targets.
+        let weight = |label: usize| weights.get(label).copied().unwrap_or(1.0);
+        let scale = samples as f32 / labels.iter().map(|&l| weight(l)).sum::<f32>();
         let mut one_hot = vec![0.0f32; samples * actions];
         for (row, &label) in one_hot.chunks_exact_mut(actions).zip(labels) {
-            row[label] = 1.0;
+            row[label] = weight(label) * scale;
         }
         let targets = self
             .device()
@@ -165,7 +183,7 @@ mod tests {
     fn loss_falls_on_a_separable_toy_problem() {
         let mut net = PolicyNet::init(&tiny(), 11).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(12);
-        let cfg = TrainConfig { learning_rate: 0.1 };
+        let cfg = TrainConfig { learning_rate: 0.1, ..Default::default() };
         let mut losses = Vec::new();
         let mut last_correct = 0;
         for _ in 0..40 {
@@ -205,7 +223,7 @@ mod tests {
         let probs = net.predict(&batch).unwrap();
         let lr = 0.5;
         let stats = net
-            .train_step(&batch, &labels, &TrainConfig { learning_rate: lr })
+            .train_step(&batch, &labels, &TrainConfig { learning_rate: lr, ..Default::default() })
             .unwrap();
         let want_loss: f32 = labels
             .iter()
@@ -274,6 +292,7 @@ mod tests {
         ));
         let nan = TrainConfig {
             learning_rate: f32::NAN,
+            ..Default::default()
         };
         assert!(matches!(
             net.train_step(&batch, &[0, 1], &nan),
@@ -282,6 +301,39 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn class_weights_shift_the_balance_between_classes() {
+        // The same input, labelled 0 three times and 1 once: unweighted, the net learns to say
+        // 0; with class 1 weighted 6 (6 > 3), it learns to say 1. Equal weights change nothing.
+        let images = vec![100u8; 4 * 36];
+        let lidar = [0.5f32; 12];
+        let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
+        let labels = [0, 0, 0, 1];
+        let train = |class_weights: Vec<f32>| {
+            let mut net = PolicyNet::init(&tiny(), 5).unwrap();
+            let cfg = TrainConfig { learning_rate: 0.2, class_weights };
+            for _ in 0..60 {
+                net.train_step(&batch, &labels, &cfg).unwrap();
+            }
+            net
+        };
+        let said = |net: &PolicyNet| crate::input::argmax(net.predict(&batch).unwrap().row(0));
+        let plain = train(Vec::new());
+        assert_eq!(said(&plain), 0);
+        assert_eq!(said(&train(vec![1.0, 6.0, 1.0])), 1);
+        let equal = train(vec![2.0, 2.0, 2.0]);
+        let values = |net: &PolicyNet| net.params().map(|p| p.values().to_vec()).collect::<Vec<_>>();
+        assert_eq!(values(&plain), values(&equal), "equal weights are no weights");
+        let mut net = PolicyNet::init(&tiny(), 5).unwrap();
+        for bad in [vec![1.0, 2.0], vec![1.0, 0.0, 1.0], vec![1.0, f32::NAN, 1.0]] {
+            let cfg = TrainConfig { class_weights: bad, ..Default::default() };
+            assert!(matches!(
+                net.train_step(&batch, &labels, &cfg),
+                Err(PolicyError::Input { what: "class weights", .. })
+            ));
+        }
     }
 
     #[test]

@@ -161,7 +161,7 @@ pub fn train_epoch(
     let mut order: Vec<usize> = (0..data.len()).collect();
     order.shuffle(&mut ChaCha8Rng::seed_from_u64(derive_seed(settings.seed, SeedStream::Training, u64::from(round))));
     let divisor = net.normalization().lidar_divisor;
-    let config = TrainConfig { learning_rate: settings.learning_rate };
+    let config = TrainConfig { learning_rate: settings.learning_rate, ..Default::default() };
     let (mut loss, mut correct, mut lidar) = (0.0f64, 0usize, vec![0.0f32; data.rays]);
     for &i in &order {
         let (image, ranges, label) = data.frame(i);
