@@ -35,12 +35,12 @@ const INPUTS_KEY: &str = "inputs";
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// Reading, writing, syncing or renaming failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, so not also a `source` that would repeat it).
+        error: std::io::Error,
     },
     /// Not a readable safetensors file (truncated, bad header, offsets out of range...).
     #[error("{path}: not a valid safetensors file: {reason}")]
@@ -121,9 +121,9 @@ impl PolicyNet {
         provenance: &BTreeMap<String, String>,
     ) -> Result<(), CheckpointError> {
         let path = path.as_ref();
-        let io = |source| CheckpointError::Io {
+        let io = |error| CheckpointError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         let header = header_bytes(self, provenance);
         let file_name = path
@@ -217,9 +217,9 @@ impl Checkpoint {
 
     fn read(path: &Path, expected: Option<&ModelConfig>) -> Result<Self, CheckpointError> {
         let owned = || path.to_path_buf();
-        let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
+        let bytes = fs::read(path).map_err(|error| CheckpointError::Io {
             path: owned(),
-            source,
+            error,
         })?;
         let corrupt = |e: safetensors::SafeTensorError| CheckpointError::Corrupt {
             path: owned(),
