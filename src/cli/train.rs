@@ -184,13 +184,11 @@ pub(crate) fn check_lr(flag: &str, lr: f32) -> Result<()> {
     Ok(())
 }
 
-/// `--class-weights`: none, or one positive number per action (forward, left, right).
+/// `--class-weights`: none, or one positive number per action (forward, left, right), as
+/// training checks them.
 pub(crate) fn check_class_weights(weights: &[f32]) -> Result<()> {
-    ensure!(
-        weights.is_empty() || (weights.len() == 3 && weights.iter().all(|w| w.is_finite() && *w > 0.0)),
-        "--class-weights must be three positive numbers (forward,left,right), not {weights:?}"
-    );
-    Ok(())
+    cavenav_policy::check_class_weights(weights, Action::ALL.len())
+        .map_err(|_| anyhow!("--class-weights must be three positive numbers (forward,left,right), not {weights:?}"))
 }
 
 /// The dataset directories, comma-separated.

@@ -239,14 +239,7 @@ impl ObservationFeatures {
     /// there is none) first if the resource is absent. The entry point for plugins that add or
     /// read features.
     pub fn init(world: &mut World) -> Mut<'_, ObservationFeatures> {
-        if !world.contains_resource::<ObservationFeatures>() {
-            let features = match world.get_resource::<Preset>() {
-                Some(preset) => Self::builtin(preset),
-                None => Self::builtin(&Preset::paper()),
-            };
-            world.insert_resource(features);
-        }
-        world.resource_mut::<ObservationFeatures>()
+        resource_or_builtin(world, Self::builtin)
     }
 
     /// Appends a feature. Fails on a malformed spec or a name already taken.
@@ -328,6 +321,19 @@ fn camera_value(agent: EntityRef<'_>) -> Option<FeatureValue<'_>> {
 
 fn lidar_value(agent: EntityRef<'_>) -> Option<FeatureValue<'_>> {
     agent.get::<Lidar>().map(|lidar| FeatureValue::F32(&lidar.ranges))
+}
+
+/// The world's `R`, inserting `builtin(preset)` first (the world's [`Preset`], the paper's when
+/// there is none) if the resource is absent: how the sensor registries start.
+pub(crate) fn resource_or_builtin<R: Resource<Mutability = bevy_ecs::component::Mutable>>(world: &mut World, builtin: impl FnOnce(&Preset) -> R) -> Mut<'_, R> {
+    if !world.contains_resource::<R>() {
+        let value = match world.get_resource::<Preset>() {
+            Some(preset) => builtin(preset),
+            None => builtin(&Preset::paper()),
+        };
+        world.insert_resource(value);
+    }
+    world.resource_mut::<R>()
 }
 
 /// The built-in features of `preset`, in order:

@@ -64,14 +64,7 @@ impl SensorOverlays {
     /// The world's overlays, inserting the built-in ones of its [`Preset`] (the paper's when
     /// there is none) first if the resource is absent.
     pub fn init(world: &mut World) -> Mut<'_, SensorOverlays> {
-        if !world.contains_resource::<SensorOverlays>() {
-            let overlays = match world.get_resource::<Preset>() {
-                Some(preset) => Self::builtin(preset),
-                None => Self::builtin(&Preset::paper()),
-            };
-            world.insert_resource(overlays);
-        }
-        world.resource_mut::<SensorOverlays>()
+        crate::features::resource_or_builtin(world, Self::builtin)
     }
 
     /// Appends the overlay of the sensor called `name` (usually its feature's name). Fails on

@@ -212,18 +212,17 @@ impl ModelConfig {
 
     /// The image input's name (the first one, if the config is invalid and has several).
     pub fn image_input(&self) -> Option<&str> {
-        self.inputs
-            .iter()
-            .map(String::as_str)
-            .find(|name| self.input_kind(name) == Some(FeatureKind::Image))
+        self.inputs_of(FeatureKind::Image).next()
     }
 
     /// The vector inputs' names, in the order they are concatenated.
     pub fn vector_input_names(&self) -> impl Iterator<Item = &str> + '_ {
-        self.inputs
-            .iter()
-            .map(String::as_str)
-            .filter(|name| self.input_kind(name) == Some(FeatureKind::Vector))
+        self.inputs_of(FeatureKind::Vector)
+    }
+
+    /// The names of the inputs of `kind` (known so far), in `inputs` order.
+    fn inputs_of(&self, kind: FeatureKind) -> impl Iterator<Item = &str> + '_ {
+        self.inputs.iter().map(String::as_str).filter(move |name| self.input_kind(name) == Some(kind))
     }
 
     /// Values per sample of the vector input: the vector features in `inputs` order (the
@@ -259,12 +258,7 @@ impl ModelConfig {
                     names.join(", ")
                 )));
             };
-            let expected = match name.as_str() {
-                CAMERA => Some((FeatureKind::Image, vec![self.image_height, self.image_width, self.image_channels])),
-                LIDAR => Some((FeatureKind::Vector, vec![self.lidar_rays])),
-                _ => self.input_shapes.get(name).map(|s| (s.kind, s.shape.clone())),
-            };
-            match expected {
+            match self.input_kind(name).zip(self.input_shape(name)) {
                 Some((kind, shape)) if (kind, &shape) != (spec.kind, &spec.shape) => {
                     return Err(self.invalid(format!(
                         "it reads `{name}` as {kind:?} {shape:?}, but the feature `{name}` is {:?} {:?}",
@@ -432,12 +426,7 @@ impl ModelConfig {
                 return Err(self.invalid(format!("input `{name}` has the empty shape {:?}", shape.shape)));
             }
         }
-        let images: Vec<&str> = self
-            .inputs
-            .iter()
-            .map(String::as_str)
-            .filter(|name| self.input_kind(name) == Some(FeatureKind::Image))
-            .collect();
+        let images: Vec<&str> = self.inputs_of(FeatureKind::Image).collect();
         if images.len() > 1 || (self.is_resolved() && images.is_empty()) {
             return Err(self.invalid(format!(
                 "the network reads exactly one image feature (the convolutions' input), not {images:?}"

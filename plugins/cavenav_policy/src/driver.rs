@@ -60,6 +60,17 @@ pub enum PolicyDriverError {
     },
 }
 
+impl PolicyDriverError {
+    /// `net` reads `feature`, which `features` lack.
+    fn missing_feature(net: &PolicyNet, feature: &str, features: &ObservationFeatures) -> Self {
+        Self::MissingFeature {
+            model: net.config().name.clone(),
+            feature: feature.to_string(),
+            available: features.specs().map(|s| s.name.clone()).collect(),
+        }
+    }
+}
+
 /// The network that drives agents with [`Driver::Policy`]: read-only, shared (cloning it clones
 /// an `Arc`), so many Apps can use one loaded model.
 ///
@@ -169,11 +180,7 @@ pub fn check_features(net: &PolicyNet, features: &ObservationFeatures, preset: &
     };
     for spec in net.inputs().specs() {
         let Some(have) = features.get(&spec.name) else {
-            return Err(PolicyDriverError::MissingFeature {
-                model: c.name.clone(),
-                feature: spec.name.clone(),
-                available: features.specs().map(|s| s.name.clone()).collect(),
-            });
+            return Err(PolicyDriverError::missing_feature(net, &spec.name, features));
         };
         compare_specs(spec, have, &mut compare);
     }
@@ -378,8 +385,7 @@ fn decide_in(
         Ok(indices) => indices,
         Err(feature) => {
             log_once(&mut scratch.problem_logged, || {
-                let available: Vec<String> = features.specs().map(|s| s.name.clone()).collect();
-                let e = PolicyDriverError::MissingFeature { model: net.config().name.clone(), feature, available };
+                let e = PolicyDriverError::missing_feature(net, &feature, features);
                 format!("policy driver: {e}; actions left unchanged")
             });
             return;

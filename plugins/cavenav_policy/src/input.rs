@@ -255,17 +255,17 @@ pub struct InputRows {
 impl InputRows {
     /// No sample yet, for `layout`.
     pub fn new(layout: &InputLayout) -> Self {
-        let images = if layout.raw_image() { ImageRows::U8(Vec::new()) } else { ImageRows::F32(Vec::new()) };
-        Self { images, vector: Vec::new(), image_len: layout.image_len(), vector_len: layout.vector_len(), len: 0 }
+        Self::empty(layout.raw_image(), layout.image_len(), layout.vector_len())
     }
 
     /// No sample yet, with the sizes and image type of `self` (without copying its samples).
     pub fn empty_like(&self) -> Self {
-        let images = match self.images {
-            ImageRows::U8(_) => ImageRows::U8(Vec::new()),
-            ImageRows::F32(_) => ImageRows::F32(Vec::new()),
-        };
-        Self { images, vector: Vec::new(), image_len: self.image_len, vector_len: self.vector_len, len: 0 }
+        Self::empty(matches!(self.images, ImageRows::U8(_)), self.image_len, self.vector_len)
+    }
+
+    fn empty(raw_image: bool, image_len: usize, vector_len: usize) -> Self {
+        let images = if raw_image { ImageRows::U8(Vec::new()) } else { ImageRows::F32(Vec::new()) };
+        Self { images, vector: Vec::new(), image_len, vector_len, len: 0 }
     }
 
     /// True when these rows were made for `layout`'s sizes and image type.

@@ -26,7 +26,7 @@ pub use error::PolicyError;
 pub use input::{ImageData, InputBatch, InputLayout, InputRows, Predictions, push_previous_action};
 pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
 pub use param::Param;
-pub use train::{StepStats, TrainConfig};
+pub use train::{check_class_weights, StepStats, TrainConfig};
 
 /// The usual imports for running and training a policy.
 pub mod prelude {

@@ -31,6 +31,19 @@ impl Default for TrainConfig {
     }
 }
 
+/// Checks [`TrainConfig::class_weights`] for a network of `actions` outputs: none, or one
+/// positive finite number per action.
+pub fn check_class_weights(weights: &[f32], actions: usize) -> Result<(), PolicyError> {
+    if !weights.is_empty() && (weights.len() != actions || weights.iter().any(|w| !(w.is_finite() && *w > 0.0))) {
+        return Err(PolicyError::Input {
+            what: "class weights",
+            expected: format!("{actions} positive finite numbers, one per action"),
+            found: format!("{weights:?}"),
+        });
+    }
+    Ok(())
+}
+
 /// What one training step measured (before its update).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepStats {
@@ -81,13 +94,7 @@ impl PolicyNet {
             });
         }
         let weights = &config.class_weights;
-        if !weights.is_empty() && (weights.len() != actions || weights.iter().any(|w| !(w.is_finite() && *w > 0.0))) {
-            return Err(PolicyError::Input {
-                what: "class weights",
-                expected: format!("{actions} positive finite numbers, one per action"),
-                found: format!("{weights:?}"),
-            });
-        }
+        check_class_weights(weights, actions)?;
         for p in self.params() {
             p.clear_grad();
         }

@@ -45,24 +45,11 @@ pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, Wo
     let width = map.width();
     let start = map.start;
     let reach2 = (radius + GOAL_MIN_GAP).powi(2);
-    let touchable_free = |i: usize, cell: Cell| cell == Cell::Free && touchable[i];
-    let far = |i: usize| cell_distance2(start, i as u32 % width, i as u32 / width) > reach2;
-    let mut candidates: Vec<usize> = map
-        .cells()
-        .iter()
-        .enumerate()
-        .filter(|&(i, &cell)| touchable_free(i, cell) && far(i))
-        .map(|(i, _)| i)
-        .collect();
-    if candidates.is_empty() {
-        candidates = map
-            .cells()
-            .iter()
-            .enumerate()
-            .filter(|&(i, &cell)| touchable_free(i, cell))
-            .map(|(i, _)| i)
-            .collect();
-    }
+    let far = |i: &usize| cell_distance2(start, *i as u32 % width, *i as u32 / width) > reach2;
+    let free: Vec<usize> =
+        map.cells().iter().enumerate().filter(|&(i, &cell)| cell == Cell::Free && touchable[i]).map(|(i, _)| i).collect();
+    let beyond: Vec<usize> = free.iter().copied().filter(far).collect();
+    let candidates = if beyond.is_empty() { free } else { beyond };
     let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;
     if count == 0 {
         return Err(WorldError::NoReachableCell { radius });
