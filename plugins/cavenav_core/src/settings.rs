@@ -342,7 +342,7 @@ impl Default for ExpertSettings {
             dead_end_length: 1.0,
             explore_deadband_deg: 7.5,
             branch_angle_deg: 45.0,
-            goal_margin: 0.15,
+            goal_margin: 0.8,
             candidate_step_deg: 5.0,
             candidate_span_deg: 90.0,
         }

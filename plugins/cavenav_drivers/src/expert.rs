@@ -10,8 +10,11 @@
 //! 1. Obstacles are the LiDAR hits and the camera's depth columns, as points around the agent.
 //!    For a candidate direction, the *free length* is how far the body, inflated by a margin, can
 //!    go straight before touching one of them.
-//! 2. Goal in view: head straight for it when the body fits along the way (a tight margin, so a
-//!    goal against a wall can be touched); otherwise keep exploring until the angle opens up.
+//! 2. Goal in view: head straight for it when the body, with a wide margin (`goal_margin`),
+//!    fits along the way and the bare body fits over the last stretch (so a goal against a wall
+//!    can still be touched); otherwise go round, or keep exploring until the angle opens up. The
+//!    wide margin is for the learner: a network that copies the approach a little off still
+//!    clears a wall tip beside the goal (0.15 cells made BC crash there 3x as often).
 //! 3. Otherwise explore: among the directions along which the body (with a wide margin) reaches
 //!    nearly as far as along any, take the opening (a run of such directions) nearest the
 //!    followed side and aim at its middle. In a corridor that heads for the far end and cuts
@@ -222,12 +225,12 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
     if let Some(goal) = scratch.goal {
         // Points at or behind the goal's face are the goal and the wall it stands on: touching
         // the goal first wins, so only what lies before it can block.
-        let tight = radius + settings.goal_margin;
-        let clear = free_length(&scratch.obstacles, unit(goal.bearing_deg), tight, goal.distance);
+        let padded = radius + settings.goal_margin;
+        let clear = free_length(&scratch.obstacles, unit(goal.bearing_deg), padded, goal.distance);
         // Close to the goal the margin's slack would let a wall beside it through: there the
         // bare body must reach the goal's face before touching anything else.
         let touch = free_length(&scratch.obstacles, unit(goal.bearing_deg), radius + 0.02, goal.distance);
-        if clear >= (goal.distance - tight - 0.3).max(0.0) && touch >= goal.distance - radius - 0.1 {
+        if clear >= (goal.distance - padded - 0.3).max(0.0) && touch >= goal.distance - radius - 0.1 {
             // Far away, a small bearing error still brings the body onto the goal: go straight
             // on while the goal would pass within half a radius of the body's centre and the
             // way straight ahead is as clear as the way to the goal (else a wall beside the
@@ -235,14 +238,14 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
             let miss = (goal.distance + radius) * goal.bearing_deg.to_radians().sin().abs();
             let on_course = goal.bearing_deg.abs() <= half_step
                 || (miss <= 0.5 * radius
-                    && free_length(&scratch.obstacles, Vec2::X, tight, goal.distance) >= clear - 0.05);
+                    && free_length(&scratch.obstacles, Vec2::X, padded, goal.distance) >= clear - 0.05);
             return if on_course { Action::Forward } else { steer(goal.bearing_deg) };
         }
         // Blocked: go around, along the open direction nearest the goal's bearing.
-        let need = (goal.distance - tight).clamp(0.2, 2.0);
+        let need = (goal.distance - padded).clamp(0.2, 2.0);
         let nearest = (-steps..=steps)
             .map(|k| k as f32 * settings.candidate_step_deg)
-            .filter(|b| free_length(&scratch.obstacles, unit(*b), tight + 0.2, need) >= need)
+            .filter(|b| free_length(&scratch.obstacles, unit(*b), padded + 0.2, need) >= need)
             .min_by(|a, b| (a - goal.bearing_deg).abs().total_cmp(&(b - goal.bearing_deg).abs()));
         if let Some(bearing) = nearest {
             return steer(bearing);
