@@ -44,8 +44,8 @@ pub struct PipelineArgs {
     /// Expert demonstrations: `suite=episodes`, comma-separated (never the evaluation's test
     /// maps). Caves are left out by default: there the expert follows the wall, on winding maps
     /// it heads for the farthest opening, and the network copies the wall follower badly (with
-    /// `caves=40` added, and `caves=20` rollouts, caves stayed below 30% and the run took over
-    /// 15 minutes); `caves` is evaluated as a family the network never saw.
+    /// `caves=40` added, and `caves=20` rollouts, caves stayed below 30%, and 30% more frames push
+    /// the run past 15 minutes); `caves` is evaluated as a family the network never saw.
     #[arg(long, default_value = "random=200", value_name = "SUITE=N,...")]
     pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
