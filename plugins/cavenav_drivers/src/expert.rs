@@ -14,7 +14,8 @@
 //!    fits along the way and the bare body fits over the last stretch (so a goal against a wall
 //!    can still be touched); otherwise go round, or keep exploring until the angle opens up. The
 //!    wide margin is for the learner: a network that copies the approach a little off still
-//!    clears a wall tip beside the goal (0.15 cells made BC crash there 3x as often).
+//!    clears a wall tip beside the goal (with 0.15 cells, the pipeline's BC network crashed
+//!    22, 20 and 21 times on test1-3; with 0.8, 6, 5 and 15).
 //! 3. Otherwise explore: among the directions along which the body (with a wide margin) reaches
 //!    nearly as far as along any, take the opening (a run of such directions) nearest the
 //!    followed side and aim at its middle. In a corridor that heads for the far end and cuts
