@@ -424,6 +424,24 @@ mod tests {
     }
 
     #[test]
+    fn a_wall_beside_the_way_to_the_goal_is_given_the_goal_margin() {
+        // The goal 4 cells straight ahead; one LiDAR hit (ray 13, +33.2 degrees, 2.6 cells) on a
+        // wall 2.2 cells ahead and 1.42 to the right of the way there.
+        let mut preset = Preset::paper();
+        let mut ranges = vec![preset.lidar.max_range; 20];
+        ranges[13] = 2.6;
+        let lidar = Lidar { ranges, hit_goal: vec![false; 20] };
+        let camera = camera_with_goal(&preset, 29..35, 4.0);
+        let mut scratch = Perception::default();
+        // The paper preset's margin (0.8) wants 1.8 cells beside the body's centre: it goes round,
+        // away from the wall.
+        assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Left);
+        // With 0.15 the body squeezes past and heads straight on.
+        preset.expert.goal_margin = 0.15;
+        assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Forward);
+    }
+
+    #[test]
     fn a_forward_step_onto_a_wall_is_refused() {
         let preset = Preset::paper();
         // A wall face across the path, 1.05 ahead of the centre: the next 0.1 step touches it.
