@@ -314,6 +314,15 @@ pub struct ExpertSettings {
     pub open_length: f32,
     /// A direction is a candidate when it reaches at least this fraction of the best one.
     pub open_fraction: f32,
+    /// A direction reaches only as far as its neighbours this many candidates to each side do,
+    /// so a sliver between two sampled wall points is not an opening (0: off).
+    pub open_erosion: u32,
+    /// An opening whose edge lies beside an obstacle nearer than this share of the best reach
+    /// is a bend round a corner: the expert aims near that edge (0: never).
+    pub corner_fraction: f32,
+    /// Where the expert aims in a bend round a corner: 0 at the edge beside the corner, 1 at the
+    /// opening's middle.
+    pub corner_aim: f32,
     /// When no direction reaches this far, the expert is boxed in and turns in place.
     pub dead_end_length: f32,
     /// Clearance kept on the way to a goal, added to the body radius.
@@ -339,6 +348,9 @@ impl Default for ExpertSettings {
             explore_margin: 0.35,
             open_length: 14.0,
             open_fraction: 0.85,
+            open_erosion: 1,
+            corner_fraction: 0.6,
+            corner_aim: 0.25,
             dead_end_length: 1.0,
             explore_deadband_deg: 7.5,
             branch_angle_deg: 45.0,
@@ -484,6 +496,15 @@ impl Preset {
         }
         if !(x.open_fraction > 0.0 && x.open_fraction <= 1.0) {
             return bad("expert.open_fraction", x.open_fraction.to_string(), "must be in (0, 1]");
+        }
+        if x.open_erosion > 8 {
+            return bad("expert.open_erosion", x.open_erosion.to_string(), "must be in [0, 8] candidates");
+        }
+        if !(0.0..=1.0).contains(&x.corner_fraction) {
+            return bad("expert.corner_fraction", x.corner_fraction.to_string(), "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&x.corner_aim) {
+            return bad("expert.corner_aim", x.corner_aim.to_string(), "must be in [0, 1]");
         }
         if !(x.dead_end_length >= 0.0 && x.dead_end_length < x.open_length) {
             return bad("expert.dead_end_length", x.dead_end_length.to_string(), "must be in [0, open_length)");

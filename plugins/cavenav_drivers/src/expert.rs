@@ -16,11 +16,16 @@
 //!    wide margin is for the learner: a network that copies the approach a little off still
 //!    clears a wall tip beside the goal (with 0.15 cells, the pipeline's BC network crashed
 //!    22, 20 and 21 times on test1-3; with 0.8, 6, 5 and 15).
-//! 3. Otherwise explore: among the directions along which the body (with a wide margin) reaches
-//!    nearly as far as along any, take the opening (a run of such directions) nearest the
-//!    followed side and aim at its middle. In a corridor that heads for the far end and cuts
-//!    corners; at a fork it takes the branch on the followed side (a wall follower's rule with
-//!    a long look-ahead); at a dead end it turns away in place.
+//! 3. Otherwise explore: a direction reaches as far as the body (with a margin) can go along it
+//!    and along its neighbours, so a sliver between two sampled wall points is no opening.
+//!    Among the directions that reach nearly as far as any, take the opening (a run of such
+//!    directions) nearest the followed side. Where a wall's tip stands close beside one edge of
+//!    the opening (a bend round a corner), aim near that edge: the shortest path hugs the inside
+//!    of a bend. Elsewhere aim at the middle, and keep straight on while straight ahead reaches
+//!    as far. At a fork it takes the branch on the followed side (a wall follower's rule with a
+//!    long look-ahead); at a dead end it turns away in place. Aiming at the middle everywhere,
+//!    the expert drove 7.4% further than the oracle on test3's shared successes and timed out
+//!    on far goals; hugging bends, 2.2% (with 33% more turning: 5.7% more steps in all).
 //! 4. Turn toward the chosen direction when it is more than half a turn step away; else forward.
 //! 5. A forward step that would touch a wall (as the sensors show it) before the goal is
 //!    refused, whatever rules 2-4 said: the expert turns away from that wall instead. Turning in
@@ -288,11 +293,22 @@ fn explore_farthest(
     let inflated = radius + settings.explore_margin;
     let sign = side_sign(settings.side);
     // How far the inflated body could go along each candidate, from the followed side over.
-    let reach: Vec<(f32, f32)> = (-steps..=steps)
+    let raw: Vec<f32> = (-steps..=steps)
         .rev()
         .map(|k| {
             let bearing = sign * k as f32 * settings.candidate_step_deg;
-            (bearing, free_length(&scratch.obstacles, unit(bearing), inflated, settings.open_length))
+            free_length(&scratch.obstacles, unit(bearing), inflated, settings.open_length)
+        })
+        .collect();
+    // Eroded: a direction reaches only as far as its neighbours do. The scan is sampled (the
+    // LiDAR's rays are 9.5 degrees apart), and the body can slip between two samples of one
+    // wall along a single candidate; such a sliver flickers in and out from tick to tick.
+    let e = settings.open_erosion as usize;
+    let reach: Vec<(f32, f32)> = (0..raw.len())
+        .map(|i| {
+            let bearing = sign * (steps - i as i32) as f32 * settings.candidate_step_deg;
+            let near = &raw[i.saturating_sub(e)..=(i + e).min(raw.len() - 1)];
+            (bearing, near.iter().copied().fold(f32::INFINITY, f32::min))
         })
         .collect();
     let best = reach.iter().map(|r| r.1).fold(0.0f32, f32::max);
@@ -301,18 +317,27 @@ fn explore_farthest(
         return turn_away(settings.side);
     }
     // The opening nearest the followed side: the first run of directions that reach (almost)
-    // as far as any. Aiming at its middle, not its edge, cuts the corner of a bend toward the
-    // other side instead of swinging wide along the followed wall.
+    // as far as any.
     let threshold = settings.open_fraction * best;
     let first = reach.iter().position(|r| r.1 >= threshold).unwrap_or(0);
     let width = reach[first..].iter().take_while(|r| r.1 >= threshold).count();
-    let bearing = reach[first + width / 2].0;
+    let (last, middle) = (first + width - 1, reach[first + width / 2].0);
+    // A bend round a corner: an obstacle close beside one edge of the opening (the corner's
+    // tip). Aim near that edge, as the shortest path hugs the inside of a bend; elsewhere aim
+    // at the middle, which cuts the corner of a bend seen from afar.
+    let before = first.checked_sub(1).map_or(f32::INFINITY, |i| reach[i].1);
+    let after = reach.get(last + 1).map_or(f32::INFINITY, |r| r.1);
+    let corner = before.min(after) < settings.corner_fraction * best;
+    let bearing = if corner {
+        let edge = if before <= after { reach[first].0 } else { reach[last].0 };
+        edge + settings.corner_aim * (middle - edge)
+    } else {
+        middle
+    };
     // A branch well to the followed side is taken (the wall follower's rule). Short of that,
-    // keep going while straight ahead reaches as far: long straight legs, no dithering.
-    let toward_side = sign * bearing;
-    if toward_side < settings.branch_angle_deg
-        && free_length(&scratch.obstacles, Vec2::X, inflated, settings.open_length) >= threshold
-    {
+    // and away from corners, keep going while straight ahead reaches as far: long straight
+    // legs, no dithering.
+    if !corner && sign * bearing < settings.branch_angle_deg && reach[steps as usize].1 >= threshold {
         return Action::Forward;
     }
     // One turn step off is noise in the sampled scan, not a reason to turn.
@@ -439,6 +464,50 @@ mod tests {
         // With 0.15 the body squeezes past and heads straight on.
         preset.expert.goal_margin = 0.15;
         assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Forward);
+    }
+
+    /// Points every 0.2 cells along a wall from `a` to `b`, as far as the sensors reach.
+    fn wall(a: (f32, f32), b: (f32, f32)) -> Vec<Vec2> {
+        let (a, b) = (Vec2::from(a), Vec2::from(b));
+        let n = (a.distance(b) / 0.2).ceil() as usize;
+        (0..=n).map(|i| a.lerp(b, i as f32 / n as f32)).filter(|p| p.length() <= 12.4).collect()
+    }
+
+    /// What the expert does while exploring among `points` (no goal in view).
+    fn explore(points: Vec<Vec2>, preset: &Preset) -> Action {
+        let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
+        let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
+        let steer = |b: f32| if b > 2.5 { Action::Right } else if b < -2.5 { Action::Left } else { Action::Forward };
+        explore_farthest(&p, preset, steps, steer)
+    }
+
+    #[test]
+    fn a_bend_round_a_corner_is_taken_on_its_inside() {
+        // The corridor bends left round a wall tip 4 ahead and 3 to the left; the outer wall is
+        // 13 ahead. Straight ahead still reaches far, but the shortest way hugs the tip.
+        let mut points = wall((-5.0, -3.0), (4.0, -3.0));
+        points.extend(wall((-5.0, 5.0), (13.0, 5.0)));
+        points.extend(wall((13.0, 5.0), (13.0, -20.0)));
+        let mut preset = Preset::paper();
+        assert_eq!(explore(points.clone(), &preset), Action::Left);
+        // Without the corner rule it keeps straight on, toward the outer wall.
+        preset.expert.corner_fraction = 0.0;
+        assert_eq!(explore(points, &preset), Action::Forward);
+    }
+
+    #[test]
+    fn a_sliver_between_wall_samples_is_not_an_opening() {
+        // Ahead, a wall 8 cells off with a gap the inflated body (2.7 wide) fits through along
+        // one candidate direction only; a wider opening to the left reaches 9 cells.
+        let mut points = wall((8.0, -4.0), (8.0, -1.6));
+        points.extend(wall((8.0, 1.6), (8.0, 8.0)));
+        points.extend(wall((-5.0, 3.0), (8.0, 3.0)));
+        points.extend(wall((-5.0, -9.0), (12.0, -9.0)));
+        let mut preset = Preset::paper();
+        assert_eq!(explore(points.clone(), &preset), Action::Left);
+        // Without erosion the sliver is the farthest opening, and the expert heads for it.
+        preset.expert.open_erosion = 0;
+        assert_eq!(explore(points, &preset), Action::Forward);
     }
 
     #[test]
