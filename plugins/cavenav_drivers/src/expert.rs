@@ -211,21 +211,25 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset) -> Action {
     }
 }
 
+/// Turn toward `bearing` (degrees, negative = left) when it is more than `half_step` away; else
+/// forward (rule 4).
+fn steer_toward(bearing: f32, half_step: f32) -> Action {
+    if bearing > half_step {
+        Action::Right
+    } else if bearing < -half_step {
+        Action::Left
+    } else {
+        Action::Forward
+    }
+}
+
 /// The rule's choice for this observation alone.
 fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> Action {
     let settings = &preset.expert;
     perceive(lidar, camera, preset, scratch);
     let radius = preset.agent.radius;
     let half_step = preset.agent.turn_step_deg / 2.0;
-    let steer = |bearing: f32| {
-        if bearing > half_step {
-            Action::Right
-        } else if bearing < -half_step {
-            Action::Left
-        } else {
-            Action::Forward
-        }
-    };
+    let steer = |bearing: f32| steer_toward(bearing, half_step);
 
     let steps = (settings.candidate_span_deg / settings.candidate_step_deg).round() as i32;
     if let Some(goal) = scratch.goal {
@@ -477,8 +481,8 @@ mod tests {
     fn explore(points: Vec<Vec2>, preset: &Preset) -> Action {
         let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
         let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
-        let steer = |b: f32| if b > 2.5 { Action::Right } else if b < -2.5 { Action::Left } else { Action::Forward };
-        explore_farthest(&p, preset, steps, steer)
+        let half_step = preset.agent.turn_step_deg / 2.0;
+        explore_farthest(&p, preset, steps, |b| steer_toward(b, half_step))
     }
 
     #[test]
