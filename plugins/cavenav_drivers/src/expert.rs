@@ -297,12 +297,9 @@ fn explore_farthest(
     let inflated = radius + settings.explore_margin;
     let sign = side_sign(settings.side);
     // How far the inflated body could go along each candidate, from the followed side over.
-    let raw: Vec<f32> = (-steps..=steps)
-        .rev()
-        .map(|k| {
-            let bearing = sign * k as f32 * settings.candidate_step_deg;
-            free_length(&scratch.obstacles, unit(bearing), inflated, settings.open_length)
-        })
+    let bearing_of = |i: usize| sign * (steps - i as i32) as f32 * settings.candidate_step_deg;
+    let raw: Vec<f32> = (0..=2 * steps as usize)
+        .map(|i| free_length(&scratch.obstacles, unit(bearing_of(i)), inflated, settings.open_length))
         .collect();
     // Eroded: a direction reaches only as far as its neighbours do. The scan is sampled (the
     // LiDAR's rays are 9.5 degrees apart), and the body can slip between two samples of one
@@ -310,9 +307,8 @@ fn explore_farthest(
     let e = settings.open_erosion as usize;
     let reach: Vec<(f32, f32)> = (0..raw.len())
         .map(|i| {
-            let bearing = sign * (steps - i as i32) as f32 * settings.candidate_step_deg;
             let near = &raw[i.saturating_sub(e)..=(i + e).min(raw.len() - 1)];
-            (bearing, near.iter().copied().fold(f32::INFINITY, f32::min))
+            (bearing_of(i), near.iter().copied().fold(f32::INFINITY, f32::min))
         })
         .collect();
     let best = reach.iter().map(|r| r.1).fold(0.0f32, f32::max);
