@@ -287,11 +287,23 @@ pub enum WallSide {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Explore {
-    /// Head for the farthest open space, taking branches on the followed side: efficient in
-    /// corridors.
+    /// Head for the farthest open space (which opening: [`ExpertSettings::opening`]): efficient
+    /// in corridors.
     Farthest,
     /// Follow the wall on the followed side: systematic in caves with branches and dead ends.
     WallFollow,
+}
+
+/// Which opening the expert heads for while exploring with [`Explore::Farthest`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Opening {
+    /// The opening nearest the heading (ties go to the followed side). The heading is the
+    /// expert's memory: once it turns toward an opening it keeps to it.
+    Ahead,
+    /// The opening nearest the followed side (a wall follower's rule at every fork). Two
+    /// openings of about the same reach take turns from tick to tick.
+    Side,
 }
 
 /// Tuning of the scripted expert (cells and degrees).
@@ -312,6 +324,8 @@ pub struct ExpertSettings {
     pub explore_margin: f32,
     /// How far ahead directions are compared (the look-ahead), cells.
     pub open_length: f32,
+    /// Which opening to head for, among the runs of directions that reach nearly as far as any.
+    pub opening: Opening,
     /// A direction is a candidate when it reaches at least this fraction of the best one.
     pub open_fraction: f32,
     /// A direction reaches only as far as its neighbours this many candidates to each side do,
@@ -327,6 +341,12 @@ pub struct ExpertSettings {
     pub dead_end_length: f32,
     /// Clearance kept on the way to a goal, added to the body radius.
     pub goal_margin: f32,
+    /// Heading for a seen goal, the expert goes straight on while the goal would pass within
+    /// this share of the body's radius of its centre.
+    pub goal_miss: f32,
+    /// Going round toward a seen goal, straight ahead is kept while it is open and no open
+    /// direction is this much nearer the goal's bearing, degrees.
+    pub around_keep_deg: f32,
     /// An open direction at least this far to the followed side is a branch to take, degrees.
     pub branch_angle_deg: f32,
     /// While exploring, a direction this close to straight ahead means "go straight", degrees.
@@ -347,6 +367,7 @@ impl Default for ExpertSettings {
             wall_search: 2.5,
             explore_margin: 0.35,
             open_length: 14.0,
+            opening: Opening::Ahead,
             open_fraction: 0.85,
             open_erosion: 1,
             corner_fraction: 0.6,
@@ -355,6 +376,8 @@ impl Default for ExpertSettings {
             explore_deadband_deg: 7.5,
             branch_angle_deg: 45.0,
             goal_margin: 0.8,
+            goal_miss: 1.0,
+            around_keep_deg: 15.0,
             candidate_step_deg: 5.0,
             candidate_span_deg: 90.0,
         }
@@ -499,6 +522,12 @@ impl Preset {
         }
         if x.open_erosion > 8 {
             return bad("expert.open_erosion", x.open_erosion.to_string(), "must be in [0, 8] candidates");
+        }
+        if !(0.0..=2.0).contains(&x.goal_miss) {
+            return bad("expert.goal_miss", x.goal_miss.to_string(), "must be in [0, 2] radii");
+        }
+        if !(0.0..=180.0).contains(&x.around_keep_deg) {
+            return bad("expert.around_keep_deg", x.around_keep_deg.to_string(), "must be in [0, 180] degrees");
         }
         if !(0.0..=1.0).contains(&x.corner_fraction) {
             return bad("expert.corner_fraction", x.corner_fraction.to_string(), "must be in [0, 1]");

@@ -12,20 +12,27 @@
 //!    go straight before touching one of them.
 //! 2. Goal in view: head straight for it when the body, with a wide margin (`goal_margin`),
 //!    fits along the way and the bare body fits over the last stretch (so a goal against a wall
-//!    can still be touched); otherwise go round, or keep exploring until the angle opens up. The
+//!    can still be touched); otherwise go round, keeping straight ahead while it is open unless
+//!    another direction is much nearer the goal, or keep exploring until the angle opens up. The
 //!    wide margin is for the learner: a network that copies the approach a little off still
 //!    clears a wall tip beside the goal (with 0.15 cells, the pipeline's BC network crashed
 //!    22, 20 and 21 times on test1-3; with 0.8, 6, 5 and 15).
 //! 3. Otherwise explore: a direction reaches as far as the body (with a margin) can go along it
 //!    and along its neighbours, so a sliver between two sampled wall points is no opening.
 //!    Among the directions that reach nearly as far as any, take the opening (a run of such
-//!    directions) nearest the followed side. Where a wall's tip stands close beside one edge of
-//!    the opening (a bend round a corner), aim near that edge: the shortest path hugs the inside
-//!    of a bend. Elsewhere aim at the middle, and keep straight on while straight ahead reaches
-//!    as far. At a fork it takes the branch on the followed side (a wall follower's rule with a
-//!    long look-ahead); at a dead end it turns away in place. Aiming at the middle everywhere,
-//!    the expert drove 7.4% further than the oracle on test3's shared successes and timed out
-//!    on far goals; hugging bends, 2.2% (with 33% more turning: 5.7% more steps in all).
+//!    directions) nearest the heading, the followed side's on a tie. Where a wall's tip stands
+//!    close beside one edge of the opening (a bend round a corner), aim near that edge: the
+//!    shortest path hugs the inside of a bend. Elsewhere aim at the middle, and keep straight on
+//!    while straight ahead reaches as far. At a dead end it turns away in place.
+//!
+//!    Every one of these choices is made afresh each tick from a scan sampled at angles fixed
+//!    to the heading, so a 5-degree turn changes what the expert sees. A rule that flips
+//!    between two answers as the heading moves makes the expert dither: turn, step, turn back.
+//!    Preferring the opening ahead (and, going round, the way ahead) makes the heading itself
+//!    the memory: once the expert turns toward an opening it keeps to it. Taking the opening
+//!    nearest the followed side instead (`expert.opening = "side"`, a wall follower's rule at
+//!    every fork), two openings of about the same reach took turns, and the expert turned 33%
+//!    more than the oracle on test3's shared successes; now 15%, and 3.5% more steps in all.
 //! 4. Turn toward the chosen direction when it is more than half a turn step away; else forward.
 //! 5. A forward step that would touch a wall (as the sensors show it) before the goal is
 //!    refused, whatever rules 2-4 said: the expert turns away from that wall instead. Turning in
@@ -33,7 +40,8 @@
 
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Camera, Driver, Episode, EpisodeStatus, Explore, InEnv, Lidar, Preset, WallSide,
+    Action, Agent, Camera, Driver, Episode, EpisodeStatus, Explore, InEnv, Lidar, Opening, Preset,
+    WallSide,
 };
 use glam::Vec2;
 use rayon::prelude::*;
@@ -242,21 +250,24 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         let touch = free_length(&scratch.obstacles, unit(goal.bearing_deg), radius + 0.02, goal.distance);
         if clear >= (goal.distance - padded - 0.3).max(0.0) && touch >= goal.distance - radius - 0.1 {
             // Far away, a small bearing error still brings the body onto the goal: go straight
-            // on while the goal would pass within half a radius of the body's centre and the
+            // on while the goal would pass within `goal_miss` radii of the body's centre and the
             // way straight ahead is as clear as the way to the goal (else a wall beside the
             // goal could be touched first).
             let miss = (goal.distance + radius) * goal.bearing_deg.to_radians().sin().abs();
             let on_course = goal.bearing_deg.abs() <= half_step
-                || (miss <= 0.5 * radius
+                || (miss <= settings.goal_miss * radius
                     && free_length(&scratch.obstacles, Vec2::X, padded, goal.distance) >= clear - 0.05);
             return if on_course { Action::Forward } else { steer(goal.bearing_deg) };
         }
-        // Blocked: go around, along the open direction nearest the goal's bearing.
+        // Blocked: go around, along the open direction nearest the goal's bearing; straight
+        // ahead is kept unless another is `around_keep_deg` nearer (the sampled scan opens and
+        // closes directions beside the heading from one tick to the next).
+        let off_goal = |b: f32| (b - goal.bearing_deg).abs() + if b == 0.0 { 0.0 } else { settings.around_keep_deg };
         let need = (goal.distance - padded).clamp(0.2, 2.0);
         let nearest = (-steps..=steps)
             .map(|k| k as f32 * settings.candidate_step_deg)
             .filter(|b| free_length(&scratch.obstacles, unit(*b), padded + 0.2, need) >= need)
-            .min_by(|a, b| (a - goal.bearing_deg).abs().total_cmp(&(b - goal.bearing_deg).abs()));
+            .min_by(|a, b| off_goal(*a).total_cmp(&off_goal(*b)));
         if let Some(bearing) = nearest {
             return steer(bearing);
         }
@@ -316,11 +327,19 @@ fn explore_farthest(
         // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
         return turn_away(settings.side);
     }
-    // The opening nearest the followed side: the first run of directions that reach (almost)
-    // as far as any.
+    // The openings: runs of directions that reach (almost) as far as any.
     let threshold = settings.open_fraction * best;
-    let first = reach.iter().position(|r| r.1 >= threshold).unwrap_or(0);
-    let width = reach[first..].iter().take_while(|r| r.1 >= threshold).count();
+    let runs = openings(&reach, threshold);
+    let (first, width) = match settings.opening {
+        // How many candidates the heading lies outside a run (0: inside). `min_by_key` keeps
+        // the first of equals: ties go to the followed side.
+        Opening::Ahead => runs.iter().copied().min_by_key(|&(a, w)| {
+            let (a, b, ahead) = (a as i32, (a + w - 1) as i32, steps);
+            (a - ahead).max(ahead - b).max(0)
+        }),
+        Opening::Side => runs.first().copied(),
+    }
+    .unwrap_or((0, reach.len())); // never: the best direction is in a run
     let (last, middle) = (first + width - 1, reach[first + width / 2].0);
     // A bend round a corner: an obstacle close beside one edge of the opening (the corner's
     // tip). Aim near that edge, as the shortest path hugs the inside of a bend; elsewhere aim
@@ -345,6 +364,21 @@ fn explore_farthest(
         return Action::Forward;
     }
     steer(bearing)
+}
+
+/// The runs of consecutive directions reaching at least `threshold`, as `(first, width)`, from
+/// the followed side over.
+fn openings(reach: &[(f32, f32)], threshold: f32) -> Vec<(usize, usize)> {
+    let mut runs = Vec::new();
+    let mut i = 0;
+    while i < reach.len() {
+        let width = reach[i..].iter().take_while(|r| r.1 >= threshold).count();
+        if width > 0 {
+            runs.push((i, width));
+        }
+        i += width.max(1);
+    }
+    runs
 }
 
 /// A wall follower: keeps the followed wall beside it at about `radius + wall_margin`, wraps
@@ -466,6 +500,22 @@ mod tests {
         assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Forward);
     }
 
+    #[test]
+    fn going_round_to_the_goal_keeps_straight_ahead() {
+        // The goal 6 cells off at +9.5 degrees; a LiDAR hit (ray 14, +42.6 degrees, 3.175 cells)
+        // lies within the goal margin of the way there. Straight ahead and +5 degrees are open.
+        let mut preset = Preset::paper();
+        let mut ranges = vec![preset.lidar.max_range; 20];
+        ranges[14] = 3.175;
+        let lidar = Lidar { ranges, hit_goal: vec![false; 20] };
+        let camera = camera_with_goal(&preset, 36..38, 6.0);
+        let mut scratch = Perception::default();
+        assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Forward);
+        // Without the preference for the way ahead, +5 degrees is nearer the goal: turn right.
+        preset.expert.around_keep_deg = 0.0;
+        assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Right);
+    }
+
     /// Points every 0.2 cells along a wall from `a` to `b`, as far as the sensors reach.
     fn wall(a: (f32, f32), b: (f32, f32)) -> Vec<Vec2> {
         let (a, b) = (Vec2::from(a), Vec2::from(b));
@@ -508,6 +558,23 @@ mod tests {
         // Without erosion the sliver is the farthest opening, and the expert heads for it.
         preset.expert.open_erosion = 0;
         assert_eq!(explore(points, &preset), Action::Forward);
+    }
+
+    #[test]
+    fn of_two_openings_the_one_ahead_is_kept() {
+        // A corridor 9 wide straight ahead, and a branch 12 wide off to the right that reaches as
+        // far; a pillar 6 cells off, at 25 degrees, stands between the two.
+        let mut points = wall((-5.0, -4.5), (20.0, -4.5));
+        points.extend(wall((-5.0, 4.5), (0.0, 4.5)));
+        points.extend(wall((0.0, 4.5), (0.0, 20.0)));
+        points.extend((0..12).map(|i| Vec2::new(5.4, 2.5) + 0.5 * unit(30.0 * i as f32)));
+        points.extend(wall((12.0, 20.0), (12.0, 4.5)));
+        points.extend(wall((12.0, 4.5), (20.0, 4.5)));
+        let mut preset = Preset::paper();
+        assert_eq!(explore(points.clone(), &preset), Action::Forward);
+        // Taking the opening nearest the followed side, the expert turns into the branch.
+        preset.expert.opening = Opening::Side;
+        assert_eq!(explore(points, &preset), Action::Right);
     }
 
     #[test]
