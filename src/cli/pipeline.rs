@@ -35,7 +35,7 @@ pub const VALIDATION_SEED: u64 = 2000;
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 1;
 
-/// Arguments of `cavenav pipeline`. The defaults finish in about 14 minutes on 2 CPU cores.
+/// Arguments of `cavenav pipeline`. The defaults finish in about 12-13 minutes on 2 CPU cores.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
@@ -55,8 +55,8 @@ pub struct PipelineArgs {
     /// authors' network: about 13x slower), or a ModelConfig file.
     #[arg(long, default_value = "fast", value_name = "NAME|FILE")]
     pub model_config: String,
-    /// Behaviour-cloning epochs.
-    #[arg(long, default_value_t = 10)]
+    /// Behaviour-cloning epochs (the validation accuracy levels off after 7 or 8).
+    #[arg(long, default_value_t = 8)]
     pub epochs: usize,
     /// Samples per SGD step.
     #[arg(long, default_value_t = 32)]
