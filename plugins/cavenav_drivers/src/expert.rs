@@ -461,6 +461,14 @@ mod tests {
         camera
     }
 
+    /// A paper-sized LiDAR scan with one hit: ray `ray` at `range`; every other ray sees nothing.
+    fn lidar_with_hit(preset: &Preset, ray: usize, range: f32) -> Lidar {
+        let n = preset.lidar.rays as usize;
+        let mut ranges = vec![preset.lidar.max_range; n];
+        ranges[ray] = range;
+        Lidar { ranges, hit_goal: vec![false; n] }
+    }
+
     #[test]
     fn lidar_hits_on_the_goal_are_not_walls() {
         let preset = Preset::paper();
@@ -487,9 +495,7 @@ mod tests {
         // The goal 4 cells straight ahead; one LiDAR hit (ray 13, +33.2 degrees, 2.6 cells) on a
         // wall 2.2 cells ahead and 1.42 to the right of the way there.
         let mut preset = Preset::paper();
-        let mut ranges = vec![preset.lidar.max_range; 20];
-        ranges[13] = 2.6;
-        let lidar = Lidar { ranges, hit_goal: vec![false; 20] };
+        let lidar = lidar_with_hit(&preset, 13, 2.6);
         let camera = camera_with_goal(&preset, 29..35, 4.0);
         let mut scratch = Perception::default();
         // The paper preset's margin (0.8) wants 1.8 cells beside the body's centre: it goes round,
@@ -505,9 +511,7 @@ mod tests {
         // The goal 6 cells off at +9.5 degrees; a LiDAR hit (ray 14, +42.6 degrees, 3.175 cells)
         // lies within the goal margin of the way there. Straight ahead and +5 degrees are open.
         let mut preset = Preset::paper();
-        let mut ranges = vec![preset.lidar.max_range; 20];
-        ranges[14] = 3.175;
-        let lidar = Lidar { ranges, hit_goal: vec![false; 20] };
+        let lidar = lidar_with_hit(&preset, 14, 3.175);
         let camera = camera_with_goal(&preset, 36..38, 6.0);
         let mut scratch = Perception::default();
         assert_eq!(expert_action(&lidar, &camera, &preset, Action::Forward, &mut scratch), Action::Forward);
