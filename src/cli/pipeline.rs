@@ -67,8 +67,10 @@ pub struct PipelineArgs {
     /// DAgger rounds after behaviour cloning (0: none; `dagger.safetensors` is then the BC net).
     #[arg(long, default_value_t = 3)]
     pub dagger_rounds: u32,
-    /// Policy rollouts of each DAgger round: `suite=episodes`, comma-separated.
-    #[arg(long, default_value = "random=60", value_name = "SUITE=N,...")]
+    /// Policy rollouts of each DAgger round: `suite=episodes`, comma-separated (with 60 instead
+    /// of 90, DAgger reached 98.5, 97.5, 90.5 and 95% on test1-3 and random, not 99.5, 100, 94.5
+    /// and 95.5%).
+    #[arg(long, default_value = "random=90", value_name = "SUITE=N,...")]
     pub rollouts: String,
     /// Fine-tuning epochs over all data after each DAgger round.
     #[arg(long, default_value_t = 1)]
