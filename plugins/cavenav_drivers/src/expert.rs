@@ -329,15 +329,15 @@ fn explore_farthest(
     }
     // The openings: runs of directions that reach (almost) as far as any.
     let threshold = settings.open_fraction * best;
-    let runs = openings(&reach, threshold);
+    let mut runs = openings(&reach, threshold);
     let (first, width) = match settings.opening {
         // How many candidates the heading lies outside a run (0: inside). `min_by_key` keeps
         // the first of equals: ties go to the followed side.
-        Opening::Ahead => runs.iter().copied().min_by_key(|&(a, w)| {
+        Opening::Ahead => runs.min_by_key(|&(a, w)| {
             let (a, b, ahead) = (a as i32, (a + w - 1) as i32, steps);
             (a - ahead).max(ahead - b).max(0)
         }),
-        Opening::Side => runs.first().copied(),
+        Opening::Side => runs.next(),
     }
     .unwrap_or((0, reach.len())); // never: the best direction is in a run
     let (last, middle) = (first + width - 1, reach[first + width / 2].0);
@@ -368,17 +368,14 @@ fn explore_farthest(
 
 /// The runs of consecutive directions reaching at least `threshold`, as `(first, width)`, from
 /// the followed side over.
-fn openings(reach: &[(f32, f32)], threshold: f32) -> Vec<(usize, usize)> {
-    let mut runs = Vec::new();
+fn openings(reach: &[(f32, f32)], threshold: f32) -> impl Iterator<Item = (usize, usize)> + '_ {
     let mut i = 0;
-    while i < reach.len() {
-        let width = reach[i..].iter().take_while(|r| r.1 >= threshold).count();
-        if width > 0 {
-            runs.push((i, width));
-        }
-        i += width.max(1);
-    }
-    runs
+    std::iter::from_fn(move || {
+        let first = i + reach[i..].iter().position(|r| r.1 >= threshold)?;
+        let width = reach[first..].iter().take_while(|r| r.1 >= threshold).count();
+        i = first + width;
+        Some((first, width))
+    })
 }
 
 /// A wall follower: keeps the followed wall beside it at about `radius + wall_margin`, wraps
