@@ -87,8 +87,7 @@ pub struct CollectArgs {
     /// Exploration noise: the share of 10-tick windows that start with a burst of random
     /// actions (about half of it is the share of random ticks). With noise, the dataset gets
     /// the expert's label of every frame, which training learns (recovery from the states the
-    /// noise leads to). A random forward step onto a wall is not applied: the noise never ends
-    /// a demonstration with a crash. 0: none.
+    /// noise leads to). 0: none.
     #[arg(long, default_value_t = 0.0, value_name = "RATE")]
     pub noise: f32,
     /// Dataset directory: created, or continued when it holds a dataset.

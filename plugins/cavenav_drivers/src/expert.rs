@@ -190,13 +190,6 @@ pub fn expert_action(
     guard_forward(action, scratch, preset)
 }
 
-/// Whether a forward step is clear of the walls the sensors show (the expert's contact guard,
-/// rule 5 of the module doc). `scratch` is reused between calls.
-pub fn forward_is_clear(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> bool {
-    perceive(lidar, camera, preset, scratch);
-    guard_forward(Action::Forward, scratch, preset) == Action::Forward
-}
-
 /// Slack, in cells, of [`guard_forward`]'s contact test: the camera's distances are rounded to
 /// 12.4 / 510 cells, and its columns sample a wall's face only so densely.
 const GUARD_SLACK: f32 = 0.03;

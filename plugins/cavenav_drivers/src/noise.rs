@@ -1,18 +1,11 @@
 //! Exploration noise for demonstrations: the expert drives, but now and then a short burst of
 //! random actions pushes the agent off its path, and the expert's label shows how to recover
 //! (DART, Laskey et al. 2017). A scripted expert never makes mistakes of its own, so without
-//! this its demonstrations never show the states a learner drifts into. A burst never drives
-//! the agent onto a wall: a random forward step that the expert's contact guard refuses is not
-//! applied (a crash would end the demonstration, and the learner would never see it recover).
+//! this its demonstrations never show the states a learner drifts into.
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use cavenav_core::{
-    derive_seed, Action, Agent, Camera, Episode, EpisodeStatus, InEnv, Lidar, Preset, SeedStream, SimTick,
-    TickSystems,
-};
-
-use crate::{forward_is_clear, Perception};
+use cavenav_core::{derive_seed, Action, Agent, Episode, EpisodeStatus, InEnv, SeedStream, SimTick, TickSystems};
 
 /// How often and how long the applied action is replaced by a random one.
 ///
@@ -57,27 +50,22 @@ impl Plugin for DemoNoisePlugin {
     }
 }
 
-/// Replaces the action of every agent in a running episode whose tick is in a noise burst,
-/// unless the random action is a forward step onto a wall.
+/// Replaces the action of every agent in a running episode whose tick is in a noise burst.
 pub fn perturb_actions(
     noise: Res<DemoNoise>,
-    preset: Res<Preset>,
-    mut agents: Query<(&InEnv, &Lidar, &Camera, &mut Action), With<Agent>>,
+    mut agents: Query<(&InEnv, &mut Action), With<Agent>>,
     episodes: Query<&Episode>,
-    mut scratch: Local<Perception>,
 ) {
-    for (in_env, lidar, camera, mut action) in &mut agents {
+    for (in_env, mut action) in &mut agents {
         let Ok(episode) = episodes.get(in_env.0) else { continue };
         if episode.status != EpisodeStatus::Running {
             continue;
         }
-        let Some(random) = noise.action(episode.seed, episode.steps) else { continue };
-        if *action == random
-            || (random == Action::Forward && !forward_is_clear(lidar, camera, &preset, &mut scratch))
+        if let Some(random) = noise.action(episode.seed, episode.steps)
+            && *action != random
         {
-            continue;
+            *action = random;
         }
-        *action = random;
     }
 }
 
@@ -103,31 +91,6 @@ mod tests {
         for a in Action::ALL {
             assert!(noisy.contains(&Some(a)), "{a:?} never drawn");
         }
-    }
-
-    #[test]
-    fn a_burst_never_steps_onto_a_wall() {
-        let preset = Preset::paper();
-        let noise = DemoNoise { rate: 1.0, window: 1 };
-        // An episode whose first tick is a forward burst.
-        let seed = (0..).find(|&s| noise.action(s, 0) == Some(Action::Forward)).unwrap();
-        let mut app = App::new();
-        app.add_plugins((cavenav_core::CorePlugin, DemoNoisePlugin(noise)));
-        let episode = Episode { status: EpisodeStatus::Running, seed, max_steps: 10, ..Default::default() };
-        let env = app.world_mut().spawn((cavenav_core::Environment { slot: 0 }, episode)).id();
-        let (w, h) = (preset.camera.width, preset.camera.height);
-        let rays = preset.lidar.rays as usize;
-        let agent = |wall_ahead: f32| {
-            let ranges = (0..rays).map(|i| if i == rays / 2 || i + 1 == rays / 2 { wall_ahead } else { 12.4 });
-            let lidar = Lidar { ranges: ranges.collect(), hit_goal: vec![false; rays] };
-            let camera = Camera { width: w, height: h, pixels: vec![0; (w * h * 3) as usize] };
-            (Agent, InEnv(env), Action::Left, lidar, camera)
-        };
-        let (open, blocked) = (app.world_mut().spawn(agent(12.4)).id(), app.world_mut().spawn(agent(1.05)).id());
-        app.world_mut().run_schedule(SimTick);
-        assert_eq!(app.world().get::<Action>(open), Some(&Action::Forward));
-        // The wall 1.05 ahead would be touched by the step: the driver's turn stands.
-        assert_eq!(app.world().get::<Action>(blocked), Some(&Action::Left));
     }
 
     #[test]
