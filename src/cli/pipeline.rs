@@ -43,9 +43,10 @@ pub struct PipelineArgs {
     pub out: PathBuf,
     /// Expert demonstrations: `suite=episodes`, comma-separated (never the evaluation's test
     /// maps). Caves are left out by default: there the expert follows the wall, on winding maps
-    /// it heads for the farthest opening, and the network copies the wall follower badly (with
-    /// `caves=40` added, and `caves=20` rollouts, caves stayed below 30%, and 30% more frames push
-    /// the run past 15 minutes); `caves` is evaluated as a family the network never saw.
+    /// it heads for the farthest opening, and one network does not learn both (with `caves=40`
+    /// added, and `caves=30` rollouts, DAgger reached 40% in caves, and the run took 956 s, past
+    /// 15 minutes; a network trained on caves alone reaches 72.5%); `caves` is evaluated as a
+    /// family the network never saw.
     #[arg(long, default_value = "random=200", value_name = "SUITE=N,...")]
     pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).

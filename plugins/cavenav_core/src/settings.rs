@@ -320,6 +320,9 @@ pub struct ExpertSettings {
     pub wall_lookahead: f32,
     /// Wall following: a wall within this distance of the inflated body counts as "beside".
     pub wall_search: f32,
+    /// Wall following: aim this far inside the open direction nearest the followed side (no
+    /// further than the middle of its run of open directions), degrees. 0: graze the margin.
+    pub wall_inset_deg: f32,
     /// Clearance kept from walls while exploring, added to the body radius.
     pub explore_margin: f32,
     /// How far ahead directions are compared (the look-ahead), cells.
@@ -365,6 +368,7 @@ impl Default for ExpertSettings {
             wall_margin: 0.3,
             wall_lookahead: 1.75,
             wall_search: 2.5,
+            wall_inset_deg: 30.0,
             explore_margin: 0.35,
             open_length: 14.0,
             opening: Opening::Ahead,
@@ -537,6 +541,9 @@ impl Preset {
         }
         if !(x.dead_end_length >= 0.0 && x.dead_end_length < x.open_length) {
             return bad("expert.dead_end_length", x.dead_end_length.to_string(), "must be in [0, open_length)");
+        }
+        if !(0.0..=90.0).contains(&x.wall_inset_deg) {
+            return bad("expert.wall_inset_deg", x.wall_inset_deg.to_string(), "must be in [0, 90] degrees");
         }
         if !(0.0..=90.0).contains(&x.branch_angle_deg) {
             return bad("expert.branch_angle_deg", x.branch_angle_deg.to_string(), "must be in [0, 90]");

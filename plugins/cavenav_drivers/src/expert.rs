@@ -407,10 +407,17 @@ fn explore_wall(
     }
     // The direction nearest the followed side along which the body, kept `wall_margin` off the
     // walls, can go `wall_lookahead` cells.
-    let bearing = (-steps..=steps)
-        .rev()
-        .map(|k| sign * k as f32 * settings.candidate_step_deg)
-        .find(|b| free_length(&scratch.obstacles, unit(*b), inflated, look) >= look);
+    // Then `wall_inset_deg` further inside, within that direction's run of open ones: a copy
+    // of the follower that drifts a little toward the wall still clears it.
+    let open = |k: i32| {
+        let b = sign * k as f32 * settings.candidate_step_deg;
+        free_length(&scratch.obstacles, unit(b), inflated, look) >= look
+    };
+    let bearing = (-steps..=steps).rev().find(|&k| open(k)).map(|edge| {
+        let inset = (settings.wall_inset_deg / settings.candidate_step_deg).round() as i32;
+        let run = (1..=2 * inset).take_while(|&j| edge - j >= -steps && open(edge - j)).count() as i32;
+        sign * (edge - inset.min(run / 2)) as f32 * settings.candidate_step_deg
+    });
     match bearing {
         Some(b) if b.abs() <= settings.explore_deadband_deg => Action::Forward,
         Some(b) => steer(b),
@@ -576,6 +583,24 @@ mod tests {
         // Taking the opening nearest the followed side, the expert turns into the branch.
         preset.expert.opening = Opening::Side;
         assert_eq!(explore(points, &preset), Action::Right);
+    }
+
+    #[test]
+    fn the_wall_follower_keeps_its_inset_off_the_wall() {
+        // A straight wall 1.9 to the right, nothing to the left: the body (1.3 with its margin)
+        // fits along bearings up to 20 degrees right, the edge the follower grazes without inset.
+        let points = wall((-5.0, 1.9), (20.0, 1.9));
+        let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
+        let mut preset = Preset::paper();
+        let mut follow = |inset: f32| {
+            preset.expert.wall_inset_deg = inset;
+            let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
+            explore_wall(&p, &preset, steps, |b| steer_toward(b, 2.5))
+        };
+        assert_eq!(follow(0.0), Action::Right);
+        // 20 degrees inside that edge is straight ahead; 30 degrees inside, away from the wall.
+        assert_eq!(follow(20.0), Action::Forward);
+        assert_eq!(follow(30.0), Action::Left);
     }
 
     #[test]
