@@ -378,9 +378,10 @@ fn openings(reach: &[(f32, f32)], threshold: f32) -> impl Iterator<Item = (usize
     })
 }
 
-/// A wall follower: keeps the followed wall beside it at about `radius + wall_margin`, wraps
-/// around corners toward that side, turns away from walls ahead, and goes straight to find a
-/// wall when none is near. Complete on caves without loops around islands.
+/// A wall follower: keeps the followed wall beside it, at least `radius + wall_margin` off and
+/// further with `wall_inset_deg`, wraps around corners toward that side, turns away from walls
+/// ahead, and goes straight to find a wall when none is near. Complete on caves without loops
+/// around islands.
 fn explore_wall(
     scratch: &Perception,
     preset: &Preset,
