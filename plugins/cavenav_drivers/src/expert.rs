@@ -407,9 +407,8 @@ fn explore_wall(
         };
     }
     // The direction nearest the followed side along which the body, kept `wall_margin` off the
-    // walls, can go `wall_lookahead` cells.
-    // Then `wall_inset_deg` further inside, within that direction's run of open ones: a copy
-    // of the follower that drifts a little toward the wall still clears it.
+    // walls, can go `wall_lookahead` cells; then `wall_inset_deg` further inside, within that
+    // direction's run of open ones, so a copy that drifts a little toward the wall still clears it.
     let open = |k: i32| {
         let b = sign * k as f32 * settings.candidate_step_deg;
         free_length(&scratch.obstacles, unit(b), inflated, look) >= look
@@ -532,12 +531,17 @@ mod tests {
         (0..=n).map(|i| a.lerp(b, i as f32 / n as f32)).filter(|p| p.length() <= 12.4).collect()
     }
 
-    /// What the expert does while exploring among `points` (no goal in view).
+    /// What the expert does while exploring among `points` (no goal in view), by the preset's
+    /// `expert.explore` rule.
     fn explore(points: Vec<Vec2>, preset: &Preset) -> Action {
         let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
         let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
         let half_step = preset.agent.turn_step_deg / 2.0;
-        explore_farthest(&p, preset, steps, |b| steer_toward(b, half_step))
+        let steer = |b| steer_toward(b, half_step);
+        match preset.expert.explore {
+            Explore::Farthest => explore_farthest(&p, preset, steps, steer),
+            Explore::WallFollow => explore_wall(&p, preset, steps, steer),
+        }
     }
 
     #[test]
@@ -591,12 +595,11 @@ mod tests {
         // A straight wall 1.9 to the right, nothing to the left: the body (1.3 with its margin)
         // fits along bearings up to 20 degrees right, the edge the follower grazes without inset.
         let points = wall((-5.0, 1.9), (20.0, 1.9));
-        let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
         let mut preset = Preset::paper();
+        preset.expert.explore = Explore::WallFollow;
         let mut follow = |inset: f32| {
             preset.expert.wall_inset_deg = inset;
-            let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
-            explore_wall(&p, &preset, steps, |b| steer_toward(b, 2.5))
+            explore(points.clone(), &preset)
         };
         assert_eq!(follow(0.0), Action::Right);
         // 20 degrees inside that edge is straight ahead; 30 degrees inside, away from the wall.
