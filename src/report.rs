@@ -42,6 +42,9 @@ pub struct PolicyInfo {
     pub checkpoint_fnv1a64: String,
     /// Whether alternating left/right was overridden with a forward step.
     pub nudge_oscillation: bool,
+    /// Whether the expert's contact guard turned forward steps onto walls into turns.
+    #[serde(default)]
+    pub contact_guard: bool,
 }
 
 /// A whole evaluation: one driver over one or more suites.
@@ -204,7 +207,8 @@ impl EvalReport {
             None => self.driver.clone(),
             Some(p) => {
                 let nudge = if p.nudge_oscillation { ", nudged" } else { "" };
-                format!("{} ({}{nudge})", self.driver, p.checkpoint)
+                let guard = if p.contact_guard { ", guarded" } else { "" };
+                format!("{} ({}{nudge}{guard})", self.driver, p.checkpoint)
             }
         }
     }
@@ -264,6 +268,9 @@ impl EvalReport {
             );
             let _ =
                 writeln!(out, "| oscillation nudge | {} |", if p.nudge_oscillation { "on" } else { "off" });
+            if p.contact_guard {
+                let _ = writeln!(out, "| contact guard | on |");
+            }
         }
         let _ = writeln!(out, "| preset | {} |", md_cell(&self.preset));
         let _ = writeln!(out, "| seed | {} |", self.seed);
@@ -560,7 +567,8 @@ fn check_same_run(
     let policy = |r: &EvalReport| {
         r.policy.as_ref().map_or("none".to_string(), |p| {
             let nudge = if p.nudge_oscillation { "on" } else { "off" };
-            format!("{} (FNV-1a {}, oscillation nudge {nudge})", p.checkpoint, p.checkpoint_fnv1a64)
+            let guard = if p.contact_guard { "on" } else { "off" };
+            format!("{} (FNV-1a {}, oscillation nudge {nudge}, contact guard {guard})", p.checkpoint, p.checkpoint_fnv1a64)
         })
     };
     let fields: [(&'static str, String, String); 6] = [

@@ -25,6 +25,11 @@ pub struct EvalArgs {
     /// right, as the authors' evaluator does (off: the network alone decides).
     #[arg(long)]
     pub nudge_oscillation: bool,
+    /// With `--driver policy`: the scripted expert's contact guard as a reflex under the
+    /// network: a forward step that would touch a wall, as the sensors show it, becomes a turn
+    /// away from it (off: the network alone decides).
+    #[arg(long)]
+    pub contact_guard: bool,
     /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
     #[arg(long, default_value = "test1,test2,test3,random,caves")]
     pub suite: String,
@@ -85,8 +90,13 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     super::check_sensors(sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
-    let policy = policy_plugin(args.driver, args.model.as_deref(), args.nudge_oscillation, &preset)?;
-    let policy_info = args.model.as_deref().map(|path| policy_info(path, args.nudge_oscillation)).transpose()?;
+    let settings = PolicyDriverSettings {
+        nudge_oscillation: args.nudge_oscillation,
+        contact_guard: args.contact_guard,
+        ..Default::default()
+    };
+    let policy = policy_plugin(args.driver, args.model.as_deref(), &settings, &preset)?;
+    let policy_info = args.model.as_deref().map(|path| policy_info(path, &settings)).transpose()?;
     let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
     if let Some(shard) = args.shard {
         eprintln!("shard {shard}: {} of {} episodes per suite", episodes.len(), args.episodes);
@@ -130,8 +140,8 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     })
 }
 
-/// What the report records of the network: file name, content hash, nudge.
-fn policy_info(path: &Path, nudge_oscillation: bool) -> Result<PolicyInfo> {
+/// What the report records of the network: file name, content hash, nudge and guard.
+fn policy_info(path: &Path, settings: &PolicyDriverSettings) -> Result<PolicyInfo> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read --model {}", path.display()))?;
     let hash = bytes
         .iter()
@@ -141,21 +151,23 @@ fn policy_info(path: &Path, nudge_oscillation: bool) -> Result<PolicyInfo> {
             .file_name()
             .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),
         checkpoint_fnv1a64: format!("{hash:016x}"),
-        nudge_oscillation,
+        nudge_oscillation: settings.nudge_oscillation,
+        contact_guard: settings.contact_guard,
     })
 }
 
 /// The model and driver plugin of `--driver policy` (`None` for other drivers, which must not
-/// be given `--model` or `--nudge-oscillation`).
+/// be given `--model`, `--nudge-oscillation` or `--contact-guard`).
 pub(crate) fn policy_plugin(
     driver: DriverArg,
     model: Option<&Path>,
-    nudge_oscillation: bool,
+    settings: &PolicyDriverSettings,
     preset: &Preset,
 ) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
     let Some(path) = model else {
         ensure!(driver != DriverArg::Policy, "--driver policy needs --model FILE");
-        ensure!(!nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
+        ensure!(!settings.nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
+        ensure!(!settings.contact_guard, "--contact-guard is only used with --driver policy");
         return Ok(None);
     };
     if driver != DriverArg::Policy {
@@ -165,8 +177,7 @@ pub(crate) fn policy_plugin(
         );
     }
     let model = load_model(path, preset)?;
-    let settings = PolicyDriverSettings { nudge_oscillation, ..Default::default() };
-    Ok(Some((model, PolicyDriverPlugin { settings })))
+    Ok(Some((model, PolicyDriverPlugin { settings: settings.clone() })))
 }
 
 /// Loads a checkpoint once (the Apps of all suites share it) and checks it against the preset.

@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use super::collect::{CollectArgs, DEFAULT_COLLECT_SEED, DemoDriver};
 use super::eval::{EvalArgs, evaluate};
-use super::train::TrainArgs;
+use super::train::{LrSchedule, TrainArgs};
 use super::DriverArg;
 use crate::report::{EvalReport, SuiteReport, comparison_markdown, write_atomic};
 use cavenav_core::{EpisodeEnded, Outcome};
@@ -42,11 +42,10 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "runs/pipeline", value_name = "DIR")]
     pub out: PathBuf,
     /// Expert demonstrations: `suite=episodes`, comma-separated (never the evaluation's test
-    /// maps). Caves are left out by default: there the expert follows the wall, on winding maps
-    /// it heads for the farthest opening, and one network does not learn both (with `caves=40`
-    /// added, and `caves=30` rollouts, DAgger reached 40% in caves, and the run took 956 s, past
-    /// 15 minutes; a network trained on caves alone reaches 72.5%); `caves` is evaluated as a
-    /// family the network never saw.
+    /// maps). Caves are left out by default: there the expert follows the wall, which a network
+    /// copies badly (with `caves=40` added, and `caves=30` rollouts, DAgger reached 40% in caves,
+    /// and the run took 956 s, past 15 minutes; a network trained on caves alone reached 34-72.5%
+    /// with seeds 1 and 0); `caves` is evaluated as a family the network never saw.
     #[arg(long, default_value = "random=200", value_name = "SUITE=N,...")]
     pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
@@ -65,6 +64,11 @@ pub struct PipelineArgs {
     /// SGD learning rate.
     #[arg(long, default_value_t = 0.02)]
     pub lr: f32,
+    /// How the learning rate moves over each training run: BC's, and each DAgger round's
+    /// fine-tuning (`cavenav train --lr-schedule`). With `cosine`, DAgger reached 98, 98.5, 94.5
+    /// and 95.5% on test1-3 and random (constant: 99.5, 100, 94.5 and 95.5%).
+    #[arg(long, value_enum, default_value_t = LrSchedule::Constant)]
+    pub lr_schedule: LrSchedule,
     /// DAgger rounds after behaviour cloning (0: none; `dagger.safetensors` is then the BC net).
     #[arg(long, default_value_t = 3)]
     pub dagger_rounds: u32,
@@ -177,6 +181,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
+        lr_schedule: args.lr_schedule,
         class_weights: Vec::new(),
         seed: args.seed,
         val: 0.05,
@@ -201,6 +206,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
             epochs: args.dagger_epochs,
             batch: args.batch,
             lr: args.dagger_lr,
+            lr_schedule: args.lr_schedule,
             class_weights: Vec::new(),
             seed: args.seed + u64::from(round),
             val: 0.05,
@@ -384,6 +390,7 @@ fn eval_args(args: &PipelineArgs, driver: DriverArg, model: Option<&Path>) -> Ev
         driver,
         model: model.map(Path::to_path_buf),
         nudge_oscillation: false,
+        contact_guard: false,
         suite: args.suites.clone(),
         episodes: args.episodes,
         envs: args.envs,
@@ -411,9 +418,13 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)], se
 
     let only: Vec<EvalReport> = reports.iter().map(|(_, r)| r.clone()).collect();
     let mut md = String::from("# cavenav pipeline: the paper's Table 2, with the expert, the oracle, BC and DAgger\n\n");
+    let schedule = match args.lr_schedule {
+        LrSchedule::Constant => String::new(),
+        other => format!(", {} schedule", other.name()),
+    };
     md.push_str(&format!(
         "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
-         {} BC epochs (batch {}, lr {}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) at lr {} each). \
+         {} BC epochs (batch {}, lr {}{schedule}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) at lr {} each). \
          Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).\n\n",
         args.demos,
         DEFAULT_COLLECT_SEED,

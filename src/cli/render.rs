@@ -4,6 +4,7 @@ use anyhow::{bail, ensure, Context, Result};
 use bevy_ecs::change_detection::DetectChangesMut;
 use bevy_ecs::prelude::With;
 use cavenav_core::{Agent, Camera, Pose, SensorOverlays};
+use cavenav_policy::PolicyDriverSettings;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -33,6 +34,9 @@ pub struct RenderArgs {
     /// With `--driver policy`: the authors' oscillation nudge (as in `cavenav eval`).
     #[arg(long)]
     pub nudge_oscillation: bool,
+    /// With `--driver policy`: the expert's contact guard under the network (as in `cavenav eval`).
+    #[arg(long)]
+    pub contact_guard: bool,
     /// Frames to dump at most (the episode may end sooner).
     #[arg(long, default_value_t = 200)]
     pub steps: u32,
@@ -68,7 +72,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
     ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
     ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
     let preset = assets::load_preset(&args.preset)?;
-    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), args.nudge_oscillation, &preset)?;
+    let settings = PolicyDriverSettings {
+        nudge_oscillation: args.nudge_oscillation,
+        contact_guard: args.contact_guard,
+        ..Default::default()
+    };
+    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), &settings, &preset)?;
     let suite = match (&args.suite, &args.map) {
         (Some(name), None) => suites::resolve_suite(name, &preset)?,
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,

@@ -13,7 +13,7 @@
 //! Training, e)`, 1-based). The same dataset, seed and flags give a byte-identical checkpoint.
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -62,6 +62,9 @@ pub struct TrainArgs {
     /// SGD learning rate (the paper: 0.01).
     #[arg(long, default_value_t = 0.01)]
     pub lr: f32,
+    /// How the learning rate moves over the run's steps (the paper: constant).
+    #[arg(long, value_enum, default_value_t = LrSchedule::Constant)]
+    pub lr_schedule: LrSchedule,
     /// Weight of each action class (forward,left,right) in the cross-entropy, e.g. `1,2,2` to
     /// count a missed turn twice (default: all 1, as the paper).
     #[arg(long, value_name = "F,L,R", value_delimiter = ',')]
@@ -76,6 +79,37 @@ pub struct TrainArgs {
     /// `.metrics.json` the per-epoch metrics.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+}
+
+/// How the learning rate moves over a run of `cavenav train`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// `--lr` at every step.
+    Constant,
+    /// From `--lr` down to 0 along half a cosine, over all the run's steps.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The learning rate of step `step` (0-based) of `total`, from base rate `lr`.
+    pub fn at(self, lr: f32, step: usize, total: usize) -> f32 {
+        match self {
+            Self::Constant => lr,
+            Self::Cosine => {
+                let t = step as f64 / total.max(1) as f64;
+                (f64::from(lr) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())) as f32
+            }
+        }
+    }
+
+    /// Its name, as the flag spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Constant => "constant",
+            Self::Cosine => "cosine",
+        }
+    }
 }
 
 /// Runs `cavenav train`.
@@ -520,11 +554,13 @@ impl Trainer<'_> {
         let window = steps.div_ceil(CURVE_POINTS_PER_EPOCH);
         let bar = progress(steps as u64, &format!("epoch {epoch}"));
         let started = Instant::now();
-        let optimiser = TrainConfig { learning_rate: args.lr, class_weights: args.class_weights.clone() };
+        let mut optimiser = TrainConfig { learning_rate: args.lr, class_weights: args.class_weights.clone() };
+        let total_steps = steps * args.epochs;
         let (mut batch, mut loss_sum, mut correct, mut seen) = (Batch::for_frames(self.frames), 0.0f64, 0usize, 0usize);
         let mut window_sum = (0.0f64, 0usize);
         for (step, indices) in order.chunks(args.batch).enumerate() {
             batch.fill(self.frames, indices);
+            optimiser.learning_rate = args.lr_schedule.at(args.lr, (epoch - 1) * steps + step, total_steps);
             let stats = net.train_step(&batch.input(), &batch.labels, &optimiser).map_err(|e| {
                 bar.abandon();
                 self.stopped(epoch, step + 1, e)
@@ -598,6 +634,9 @@ impl Trainer<'_> {
         put("epochs", self.history.len().to_string());
         put("epochs_planned", args.epochs.to_string());
         put("batch", args.batch.to_string());
+        if args.lr_schedule != LrSchedule::Constant {
+            put("lr_schedule", args.lr_schedule.name().to_string());
+        }
         put("lr", args.lr.to_string());
         if !args.class_weights.is_empty() {
             put("class_weights", format!("{:?}", args.class_weights));
@@ -769,6 +808,16 @@ mod tests {
             }
         }
         f
+    }
+
+    #[test]
+    fn the_cosine_schedule_falls_from_the_rate_to_zero() {
+        let lr = |step| LrSchedule::Cosine.at(0.02, step, 100);
+        assert_eq!(lr(0), 0.02);
+        assert!((lr(50) - 0.01).abs() < 1e-7, "{}", lr(50));
+        assert!(lr(99) > 0.0 && lr(99) < 1e-4, "{}", lr(99));
+        assert!((1..100).all(|s| lr(s) < lr(s - 1)), "falls at every step");
+        assert!((0..100).all(|s| LrSchedule::Constant.at(0.02, s, 100) == 0.02));
     }
 
     #[test]

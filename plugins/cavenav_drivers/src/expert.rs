@@ -219,6 +219,17 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset) -> Action {
     }
 }
 
+/// The expert's contact guard (rule 5) on its own, for any driver's action: a forward step that
+/// would bring the body onto a wall, as this tick's LiDAR and camera show it, becomes the turn
+/// away from that wall. Every other action passes unchanged. `scratch` is reused between calls.
+pub fn contact_guard(action: Action, lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> Action {
+    if action != Action::Forward {
+        return action;
+    }
+    perceive(lidar, camera, preset, scratch);
+    guard_forward(action, scratch, preset)
+}
+
 /// Turn toward `bearing` (degrees, negative = left) when it is more than `half_step` away; else
 /// forward (rule 4).
 fn steer_toward(bearing: f32, half_step: f32) -> Action {

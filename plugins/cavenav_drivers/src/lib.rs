@@ -14,7 +14,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{SimTick, TickSystems};
 
-pub use expert::{decide_expert, expert_action, free_length, perceive, GoalSighting, Perception};
+pub use expert::{contact_guard, decide_expert, expert_action, free_length, perceive, GoalSighting, Perception};
 pub use label::{label_expert, ExpertLabelsPlugin};
 pub use noise::{perturb_actions, DemoNoise, DemoNoisePlugin};
 pub use geometry::{disk_is_clear, swept_disk_is_clear, wall_distance};

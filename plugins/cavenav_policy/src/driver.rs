@@ -18,9 +18,11 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemState;
 use cavenav_core::{
-    Action, Agent, Driver, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv,
+    Action, Agent, Camera, Driver, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv, Lidar,
     ObservationFeatures, Preset, SimTick, TickSystems,
 };
+
+use cavenav_drivers::{contact_guard, Perception};
 
 use crate::input::argmax;
 use crate::{ImageData, InputBatch, InputRows, PolicyError, PolicyNet};
@@ -228,6 +230,11 @@ pub struct PolicyDriverSettings {
     /// network's behaviour. Needs `episode.oscillation_window >= 4` (the history it reads is
     /// [`Episode::recent_actions`]).
     pub nudge_oscillation: bool,
+    /// Beyond the paper: the scripted expert's contact guard as a reflex under the network. A
+    /// forward step that would bring the body onto a wall, as this tick's LiDAR and camera show
+    /// it, becomes the turn away from that wall (`cavenav_drivers::contact_guard`). Off by
+    /// default: it is not the network's behaviour.
+    pub contact_guard: bool,
 }
 
 impl Default for PolicyDriverSettings {
@@ -235,6 +242,7 @@ impl Default for PolicyDriverSettings {
         Self {
             chunk_size: 64,
             nudge_oscillation: false,
+            contact_guard: false,
         }
     }
 }
@@ -305,6 +313,7 @@ pub struct PolicyScratch {
     batch: Vec<Entity>,
     rows: Option<InputRows>,
     decisions: Vec<(Entity, Action)>,
+    perception: Perception,
     problem_logged: bool,
 }
 
@@ -448,7 +457,15 @@ fn decide_in(
                 && episodes
                     .get(in_env.0)
                     .is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
-            let next = if nudge { Action::Forward } else { predicted };
+            let mut next = if nudge { Action::Forward } else { predicted };
+            if settings.contact_guard {
+                let agent = world.entity(entity);
+                if let (Some(lidar), Some(camera), Some(preset)) =
+                    (agent.get::<Lidar>(), agent.get::<Camera>(), world.get_resource::<Preset>())
+                {
+                    next = contact_guard(next, lidar, camera, preset, &mut scratch.perception);
+                }
+            }
             scratch.decisions.push((entity, next));
         }
     }
@@ -809,6 +826,37 @@ mod tests {
                 top,
                 "nudge {nudge}"
             );
+        }
+    }
+
+    #[test]
+    fn the_contact_guard_turns_a_step_onto_a_wall_only_when_enabled() {
+        let net = PolicyNet::init(&small_config(), 5).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        // The middle ray (straight ahead) sees a wall 0.05 cells beyond the body (radius 1,
+        // step 0.1), the other rays nothing within 3 cells, the image's middle row nothing; and the
+        // network says forward.
+        let obs = std::iter::repeat_with(|| {
+            let (mut lidar, mut camera) = observation(&mut rng);
+            for (i, r) in lidar.ranges.iter_mut().enumerate() {
+                *r = if i == 2 { 1.05 } else { rng.random_range(3.0f32..12.4) };
+            }
+            camera.pixels[3 * 8 * 3..4 * 8 * 3].fill(0); // the middle row, which the expert reads
+            (lidar, camera)
+        })
+        .take(1000)
+        .find(|(l, c)| predict_one(&net, l, c).argmax(0) == Action::Forward.label() as usize)
+        .expect("the network says forward to one of 1000 observations");
+        for guard in [false, true] {
+            let settings = PolicyDriverSettings {
+                contact_guard: guard,
+                ..Default::default()
+            };
+            let mut app = test_app(&net, settings);
+            let agent = spawn_agent(&mut app, 0, Driver::Policy, obs.clone());
+            tick(&mut app);
+            let expected = if guard { Action::Right } else { Action::Forward };
+            assert_eq!(*app.world().get::<Action>(agent).unwrap(), expected, "guard {guard}");
         }
     }
 
