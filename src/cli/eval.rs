@@ -21,15 +21,8 @@ pub struct EvalArgs {
     /// (safetensors). Its camera and LiDAR shapes must be the preset's.
     #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
     pub model: Option<PathBuf>,
-    /// With `--driver policy`: move forward whenever the last four actions alternate left and
-    /// right, as the authors' evaluator does (off: the network alone decides).
-    #[arg(long)]
-    pub nudge_oscillation: bool,
-    /// With `--driver policy`: the scripted expert's contact guard as a reflex under the
-    /// network: a forward step that would touch a wall, as the sensors show it, becomes a turn
-    /// away from it (off: the network alone decides).
-    #[arg(long)]
-    pub contact_guard: bool,
+    #[command(flatten)]
+    pub reflexes: Reflexes,
     /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
     #[arg(long, default_value = "test1,test2,test3,random,caves")]
     pub suite: String,
@@ -90,11 +83,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     super::check_sensors(sensors)?;
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
-    let settings = PolicyDriverSettings {
-        nudge_oscillation: args.nudge_oscillation,
-        contact_guard: args.contact_guard,
-        ..Default::default()
-    };
+    let settings = args.reflexes.settings();
     let policy = policy_plugin(args.driver, args.model.as_deref(), &settings, &preset)?;
     let policy_info = args.model.as_deref().map(|path| policy_info(path, &settings)).transpose()?;
     let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
@@ -138,6 +127,32 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
         shard: args.shard,
         suites: reports,
     })
+}
+
+/// The policy driver's rules beyond the network (flags of `eval` and `render`); off, the
+/// network alone decides.
+#[derive(Args, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Reflexes {
+    /// With `--driver policy`: move forward whenever the last four actions alternate left and
+    /// right, as the authors' evaluator does.
+    #[arg(long)]
+    pub nudge_oscillation: bool,
+    /// With `--driver policy`: the scripted expert's contact guard as a reflex under the
+    /// network: a forward step that would touch a wall, as the sensors show it, becomes a turn
+    /// away from it.
+    #[arg(long)]
+    pub contact_guard: bool,
+}
+
+impl Reflexes {
+    /// The policy driver's settings with these rules.
+    pub fn settings(self) -> PolicyDriverSettings {
+        PolicyDriverSettings {
+            nudge_oscillation: self.nudge_oscillation,
+            contact_guard: self.contact_guard,
+            ..Default::default()
+        }
+    }
 }
 
 /// What the report records of the network: file name, content hash, nudge and guard.

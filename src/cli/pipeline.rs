@@ -389,8 +389,7 @@ fn eval_args(args: &PipelineArgs, driver: DriverArg, model: Option<&Path>) -> Ev
     EvalArgs {
         driver,
         model: model.map(Path::to_path_buf),
-        nudge_oscillation: false,
-        contact_guard: false,
+        reflexes: Default::default(),
         suite: args.suites.clone(),
         episodes: args.episodes,
         envs: args.envs,

@@ -4,7 +4,6 @@ use anyhow::{bail, ensure, Context, Result};
 use bevy_ecs::change_detection::DetectChangesMut;
 use bevy_ecs::prelude::With;
 use cavenav_core::{Agent, Camera, Pose, SensorOverlays};
-use cavenav_policy::PolicyDriverSettings;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -31,12 +30,8 @@ pub struct RenderArgs {
     /// The network that drives with `--driver policy` (a checkpoint, as in `cavenav eval`).
     #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
     pub model: Option<PathBuf>,
-    /// With `--driver policy`: the authors' oscillation nudge (as in `cavenav eval`).
-    #[arg(long)]
-    pub nudge_oscillation: bool,
-    /// With `--driver policy`: the expert's contact guard under the network (as in `cavenav eval`).
-    #[arg(long)]
-    pub contact_guard: bool,
+    #[command(flatten)]
+    pub reflexes: super::eval::Reflexes,
     /// Frames to dump at most (the episode may end sooner).
     #[arg(long, default_value_t = 200)]
     pub steps: u32,
@@ -72,12 +67,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
     ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
     let preset = assets::load_preset(&args.preset)?;
-    let settings = PolicyDriverSettings {
-        nudge_oscillation: args.nudge_oscillation,
-        contact_guard: args.contact_guard,
-        ..Default::default()
-    };
-    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), &settings, &preset)?;
+    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), &args.reflexes.settings(), &preset)?;
     let suite = match (&args.suite, &args.map) {
         (Some(name), None) => suites::resolve_suite(name, &preset)?,
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
