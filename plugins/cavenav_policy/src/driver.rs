@@ -21,7 +21,6 @@ use cavenav_core::{
     Action, Agent, Camera, Driver, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv, Lidar,
     ObservationFeatures, Preset, SimTick, TickSystems,
 };
-
 use cavenav_drivers::{contact_guard, Perception};
 
 use crate::input::argmax;
@@ -328,7 +327,8 @@ type DecideState = SystemState<(
 /// environment slot), one forward pass per chunk. Each agent's input is made from the
 /// features the model reads, extracted through [`ObservationFeatures`] and laid out by the
 /// network's [`crate::InputLayout`]. With the nudge on, an agent whose last four actions
-/// alternate left/right moves forward instead.
+/// alternate left/right moves forward instead. With the contact guard on (and a [`Preset`] to
+/// read the sensors by), a forward step onto a wall the agent sees becomes a turn away.
 ///
 /// Without a [`PolicyModel`], when the App lacks a feature the model reads, or when an agent's
 /// reading does not have the feature's shape, the actions concerned are left unchanged and the
@@ -401,6 +401,7 @@ fn decide_in(
         }
     };
     let settings = world.get_resource::<PolicyDriverSettings>().cloned().unwrap_or_default();
+    let guard_preset = world.get_resource::<Preset>().filter(|_| settings.contact_guard);
     // Slot order: chunk composition is fixed by the plan, not by the ECS storage order.
     scratch.agents.sort_unstable();
     let rows = match &mut scratch.rows {
@@ -458,11 +459,9 @@ fn decide_in(
                     .get(in_env.0)
                     .is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
             let mut next = if nudge { Action::Forward } else { predicted };
-            if settings.contact_guard {
+            if let Some(preset) = guard_preset {
                 let agent = world.entity(entity);
-                if let (Some(lidar), Some(camera), Some(preset)) =
-                    (agent.get::<Lidar>(), agent.get::<Camera>(), world.get_resource::<Preset>())
-                {
+                if let (Some(lidar), Some(camera)) = (agent.get::<Lidar>(), agent.get::<Camera>()) {
                     next = contact_guard(next, lidar, camera, preset, &mut scratch.perception);
                 }
             }
