@@ -771,6 +771,18 @@ mod tests {
         assert!(e.contains("s1.json") && e.contains("random") && e.contains("episode 7"), "{e}");
 
         let mut parts = shards(9, 3);
+        for (i, (_, part)) in parts.iter_mut().enumerate() {
+            part.policy = Some(PolicyInfo {
+                checkpoint: "net.safetensors".into(),
+                checkpoint_fnv1a64: "0123456789abcdef".into(),
+                nudge_oscillation: false,
+                contact_guard: i == 1,
+            });
+        }
+        let e = err(&parts);
+        assert!(e.contains("s1.json") && e.contains("contact guard on") && e.contains("contact guard off"), "{e}");
+
+        let mut parts = shards(9, 3);
         parts[0].1.suites.pop();
         assert!(err(&parts[..]).contains("suites"));
         assert!(matches!(merge(&[]), Err(ReportError::NoInputs)));

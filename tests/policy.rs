@@ -126,6 +126,8 @@ fn model_is_required_with_policy_and_refused_otherwise() {
     assert!(err.contains("--model") && err.contains("policy") && err.contains("expert"), "{err}");
     let err = fails(&["eval", "--nudge-oscillation", "--suite", "test1", "--episodes", "1"]);
     assert!(err.contains("--nudge-oscillation"), "{err}");
+    let err = fails(&["eval", "--contact-guard", "--suite", "test1", "--episodes", "1"]);
+    assert!(err.contains("--contact-guard") && err.contains("--driver policy"), "{err}");
 }
 
 #[test]
