@@ -54,6 +54,23 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
 }
 
 #[test]
+fn the_contact_guard_drives_the_policies_and_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("tiny.toml");
+    std::fs::write(&model, TINY_MODEL).unwrap();
+    let out = dir.path().join("run");
+    let run = pipeline(&out, &model, &["--contact-guard"]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("with the contact guard, in DAgger's rollouts too"), "{md}");
+    assert!(md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"), "{md}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let guard = |name: &str| json["drivers"].as_array().unwrap().iter().find(|d| d["name"] == name).unwrap()["report"]["policy"]["contact_guard"].clone();
+    assert_eq!((guard("bc"), guard("dagger")), (serde_json::json!(true), serde_json::json!(true)));
+    assert!(json["drivers"][0]["report"]["policy"].is_null(), "the expert drives alone");
+}
+
+#[test]
 fn bad_pipeline_flags_are_refused_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("tiny.toml");

@@ -128,6 +128,12 @@ fn model_is_required_with_policy_and_refused_otherwise() {
     assert!(err.contains("--nudge-oscillation"), "{err}");
     let err = fails(&["eval", "--contact-guard", "--suite", "test1", "--episodes", "1"]);
     assert!(err.contains("--contact-guard") && err.contains("--driver policy"), "{err}");
+    // collect takes the same rules for its policy rollouts, and refuses them for the expert
+    // before it writes anything.
+    let out = dir.path().join("demos");
+    let err = fails(&["collect", "--contact-guard", "--suite", "test1", "--episodes", "1", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("--contact-guard") && err.contains("--driver policy"), "{err}");
+    assert!(!out.exists(), "nothing was written");
 }
 
 #[test]

@@ -64,6 +64,9 @@ pub struct CollectArgs {
     /// With `--driver policy`: the checkpoint that drives.
     #[arg(long, value_name = "FILE", required_if_eq("driver", "policy"))]
     pub model: Option<PathBuf>,
+    /// The policy driver's rules beyond the network (as `eval`'s); the labels stay the expert's.
+    #[command(flatten)]
+    pub reflexes: super::eval::Reflexes,
     /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
     #[arg(long, default_value = "random")]
     pub suite: String,
@@ -143,6 +146,7 @@ pub fn run(args: CollectArgs) -> Result<()> {
         (Some(_), _) => bail!("--model is only used with --driver policy"),
         (None, _) => None,
     };
+    args.reflexes.check_driver(policy.is_some())?;
     let started = Instant::now();
     let mut collected = Vec::new();
     for suite in suites {
@@ -192,7 +196,7 @@ fn collect_suite(
         super::add_sensors(app, sensors);
         if let Some(model) = policy {
             app.insert_resource(model.clone());
-            app.add_plugins(PolicyDriverPlugin::default());
+            app.add_plugins(PolicyDriverPlugin { settings: args.reflexes.settings() });
         }
         if let Some(noise) = noise {
             app.add_plugins(DemoNoisePlugin(noise));

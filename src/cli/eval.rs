@@ -131,20 +131,27 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
 
 /// The policy driver's rules beyond the network (flags of `eval` and `render`); off, the
 /// network alone decides.
-#[derive(Args, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Args, Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Reflexes {
-    /// With `--driver policy`: move forward whenever the last four actions alternate left and
+    /// When a policy drives: move forward whenever the last four actions alternate left and
     /// right, as the authors' evaluator does.
     #[arg(long)]
     pub nudge_oscillation: bool,
-    /// With `--driver policy`: the scripted expert's contact guard as a reflex under the
-    /// network: a forward step that would touch a wall, as the sensors show it, becomes a turn
-    /// away from it.
+    /// When a policy drives: the scripted expert's contact guard as a reflex under the network:
+    /// a forward step that would bring the body (0.1 cells wider) onto a wall, as the sensors
+    /// show it, becomes a turn away from it.
     #[arg(long)]
     pub contact_guard: bool,
 }
 
 impl Reflexes {
+    /// Refuses these rules when no policy drives: they steer the network's actions.
+    pub fn check_driver(self, policy: bool) -> Result<()> {
+        ensure!(policy || !self.nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
+        ensure!(policy || !self.contact_guard, "--contact-guard is only used with --driver policy");
+        Ok(())
+    }
+
     /// The policy driver's settings with these rules.
     pub fn settings(self) -> PolicyDriverSettings {
         PolicyDriverSettings {
@@ -181,8 +188,8 @@ pub(crate) fn policy_plugin(
 ) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
     let Some(path) = model else {
         ensure!(driver != DriverArg::Policy, "--driver policy needs --model FILE");
-        ensure!(!settings.nudge_oscillation, "--nudge-oscillation is only used with --driver policy");
-        ensure!(!settings.contact_guard, "--contact-guard is only used with --driver policy");
+        Reflexes { nudge_oscillation: settings.nudge_oscillation, contact_guard: settings.contact_guard }
+            .check_driver(false)?;
         return Ok(None);
     };
     if driver != DriverArg::Policy {

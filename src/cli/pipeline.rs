@@ -102,6 +102,11 @@ pub struct PipelineArgs {
     /// Preset: a built-in name (paper) or a TOML file.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// The policy driver's rules beyond the network (as `eval`'s), in DAgger's rollouts, its
+    /// round selection and the evaluation of BC and DAgger. Off by default: the paper's policy
+    /// is the network alone.
+    #[command(flatten)]
+    pub reflexes: super::eval::Reflexes,
 }
 
 /// Where each artefact of a run lives under `--out`.
@@ -380,6 +385,7 @@ fn collect_args(
         seed,
         preset: args.preset.clone(),
         sensors: None,
+        reflexes: if driver == DemoDriver::Policy { args.reflexes } else { Default::default() },
         noise: if driver == DemoDriver::Expert { args.noise } else { 0.0 },
         out: out.to_path_buf(),
     }
@@ -389,7 +395,7 @@ fn eval_args(args: &PipelineArgs, driver: DriverArg, model: Option<&Path>) -> Ev
     EvalArgs {
         driver,
         model: model.map(Path::to_path_buf),
-        reflexes: Default::default(),
+        reflexes: if driver == DriverArg::Policy { args.reflexes } else { Default::default() },
         suite: args.suites.clone(),
         episodes: args.episodes,
         envs: args.envs,
@@ -421,10 +427,16 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)], se
         LrSchedule::Constant => String::new(),
         other => format!(", {} schedule", other.name()),
     };
+    let reflexes = match (args.reflexes.nudge_oscillation, args.reflexes.contact_guard) {
+        (false, false) => "",
+        (true, false) => " The policies drive with the oscillation nudge, in DAgger's rollouts too.",
+        (false, true) => " The policies drive with the contact guard, in DAgger's rollouts too.",
+        (true, true) => " The policies drive with the oscillation nudge and the contact guard, in DAgger's rollouts too.",
+    };
     md.push_str(&format!(
         "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
          {} BC epochs (batch {}, lr {}{schedule}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) at lr {} each). \
-         Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).\n\n",
+         Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).{reflexes}\n\n",
         args.demos,
         DEFAULT_COLLECT_SEED,
         args.noise,

@@ -178,7 +178,7 @@ pub fn expert_action(
         (Action::Left, Action::Right) | (Action::Right, Action::Left)
     );
     if !reverses {
-        return guard_forward(proposed, scratch, preset);
+        return guard_forward(proposed, scratch, preset, 0.0);
     }
     let radius = preset.agent.radius;
     let step = preset.agent.forward_step;
@@ -187,31 +187,40 @@ pub fn expert_action(
     } else {
         previous
     };
-    guard_forward(action, scratch, preset)
+    guard_forward(action, scratch, preset, 0.0)
 }
 
 /// Slack, in cells, of [`guard_forward`]'s contact test: the camera's distances are rounded to
 /// 12.4 / 510 cells, and its columns sample a wall's face only so densely.
 const GUARD_SLACK: f32 = 0.03;
 
-/// The last word on a forward step: refused when it would bring the body onto a wall (as the
-/// sensors show it) before it touches the goal. The expert turns away from that wall instead;
-/// turning in place never touches anything.
-fn guard_forward(action: Action, p: &Perception, preset: &Preset) -> Action {
+/// How much wider than the body [`contact_guard`] tests the path, in cells. Near a wall the
+/// LiDAR's rays, 9.47 degrees apart, hit it 0.165 cells apart at one cell from the centre, and a
+/// corner between two hits stands up to 0.083 cells beyond the line joining them; the camera
+/// does not see beside the body. The expert keeps its distance from walls and tests the bare
+/// body (with this slack it lost a test3 episode); a network grazes walls, and with the bare
+/// body the guarded caves-only BC network of the pipeline (`--demos caves=100`) still crashed
+/// 21 times in 200 caves episodes; with 0.03, 8; with 0.06, 2; with 0.1, none.
+const REFLEX_WIDTH_SLACK: f32 = 0.1;
+
+/// The last word on a forward step: refused when it would bring the body, widened by
+/// `width_slack` on each side, onto a wall (as the sensors show it) before it touches the goal.
+/// The expert turns away from that wall instead; turning in place never touches anything.
+fn guard_forward(action: Action, p: &Perception, preset: &Preset, width_slack: f32) -> Action {
     if action != Action::Forward {
         return action;
     }
     let radius = preset.agent.radius;
     let reach = preset.agent.forward_step + GUARD_SLACK;
-    let wall = free_length(&p.walls, Vec2::X, radius, reach);
+    let wall = free_length(&p.walls, Vec2::X, radius + width_slack, reach);
     if wall >= reach || free_length(&p.goal_points, Vec2::X, radius, reach) + GUARD_SLACK < wall {
         return action;
     }
-    // The wall point that blocks first is the one nearest ahead within the body's width.
+    // The wall point that blocks first is the one nearest ahead within the (widened) body's width.
     let blocker = p
         .walls
         .iter()
-        .filter(|w| w.x > 0.0 && w.y.abs() < radius)
+        .filter(|w| w.x > 0.0 && w.y.abs() < radius + width_slack)
         .min_by(|a, b| a.x.total_cmp(&b.x));
     match blocker {
         Some(w) if w.y > 0.0 => Action::Left,
@@ -220,14 +229,15 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset) -> Action {
 }
 
 /// The expert's contact guard (rule 5) on its own, for any driver's action: a forward step that
-/// would bring the body onto a wall, as this tick's LiDAR and camera show it, becomes the turn
-/// away from that wall. Every other action passes unchanged. `scratch` is reused between calls.
+/// would bring the body, [`REFLEX_WIDTH_SLACK`] wider on each side, onto a wall, as this tick's
+/// LiDAR and camera show it, becomes the turn away from that wall. Every other action passes
+/// unchanged. `scratch` is reused between calls.
 pub fn contact_guard(action: Action, lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> Action {
     if action != Action::Forward {
         return action;
     }
     perceive(lidar, camera, preset, scratch);
-    guard_forward(action, scratch, preset)
+    guard_forward(action, scratch, preset, REFLEX_WIDTH_SLACK)
 }
 
 /// Turn toward `bearing` (degrees, negative = left) when it is more than `half_step` away; else
@@ -624,17 +634,32 @@ mod tests {
         // A wall face across the path, 1.05 ahead of the centre: the next 0.1 step touches it.
         let face: Vec<Vec2> = (-10..=10).map(|i| Vec2::new(1.05, i as f32 * 0.1)).collect();
         let p = Perception { obstacles: face.clone(), walls: face, ..Default::default() };
-        assert_ne!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        assert_ne!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
         // Turns are never refused.
-        assert_eq!(guard_forward(Action::Left, &p, &preset), Action::Left);
+        assert_eq!(guard_forward(Action::Left, &p, &preset, 0.0), Action::Left);
         // Only the right half of the face: turn left, away from it.
         let right: Vec<Vec2> = (2..=10).map(|i| Vec2::new(1.05, i as f32 * 0.1)).collect();
         let p = Perception { obstacles: right.clone(), walls: right, ..Default::default() };
-        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Left);
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Left);
         // 1.2 ahead there is room for the step.
         let far: Vec<Vec2> = (-10..=10).map(|i| Vec2::new(1.2, i as f32 * 0.1)).collect();
         let p = Perception { obstacles: far.clone(), walls: far, ..Default::default() };
-        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
+    }
+
+    #[test]
+    fn the_reflex_guard_tests_a_wider_body_than_the_expert() {
+        let preset = Preset::paper();
+        // A wall face beside the path on the right, 1.05 off the centre line (0.05 beyond the
+        // body): the bare body passes it, the widened one does not and turns away from it.
+        let side: Vec<Vec2> = (0..=5).map(|i| Vec2::new(i as f32 * 0.1, 1.05)).collect();
+        let p = Perception { obstacles: side.clone(), walls: side.clone(), ..Default::default() };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, REFLEX_WIDTH_SLACK), Action::Left);
+        // 1.2 off, both pass.
+        let far: Vec<Vec2> = side.iter().map(|w| Vec2::new(w.x, 1.2)).collect();
+        let p = Perception { obstacles: far.clone(), walls: far, ..Default::default() };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, REFLEX_WIDTH_SLACK), Action::Forward);
     }
 
     #[test]
@@ -647,11 +672,11 @@ mod tests {
             (5..=10).flat_map(|i| [Vec2::new(0.95, i as f32 * 0.1), Vec2::new(0.95, -i as f32 * 0.1)]).collect();
         let obstacles = goal.iter().chain(&walls).copied().collect();
         let p = Perception { obstacles, walls: walls.clone(), goal_points: goal, goal: None };
-        assert_eq!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
         // With the goal further than the walls, the same step is refused.
         let goal: Vec<Vec2> = (-4..=4).map(|i| Vec2::new(1.3, i as f32 * 0.1)).collect();
         let p = Perception { obstacles: walls.clone(), walls, goal_points: goal, goal: None };
-        assert_ne!(guard_forward(Action::Forward, &p, &preset), Action::Forward);
+        assert_ne!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
     }
 
     #[test]
