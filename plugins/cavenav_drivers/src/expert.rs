@@ -200,11 +200,14 @@ const GUARD_SLACK: f32 = 0.03;
 /// does not see beside the body. The expert keeps its distance from walls and tests the bare
 /// body (with this slack it lost a test3 episode); a network grazes walls, and with the bare
 /// body the guarded caves-only BC network of the pipeline (`--demos caves=100`) still crashed
-/// 21 times in 200 caves episodes; with 0.03, 8; with 0.06, 2; with 0.1, none.
+/// 21 times in 200 caves episodes; with 0.03, 8; with 0.06, 2; with 0.1, none (2 once the
+/// bare body is tested near the goal, which took the default DAgger network from 97.5% to
+/// 98.5% on test2).
 const REFLEX_WIDTH_SLACK: f32 = 0.1;
 
 /// The last word on a forward step: refused when it would bring the body, widened by
-/// `width_slack` on each side, onto a wall (as the sensors show it) before it touches the goal.
+/// `width_slack` on each side (not within a cell of the goal), onto a wall (as the sensors show
+/// it) before it touches the goal.
 /// The expert turns away from that wall instead; turning in place never touches anything.
 fn guard_forward(action: Action, p: &Perception, preset: &Preset, width_slack: f32) -> Action {
     if action != Action::Forward {
@@ -212,6 +215,9 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset, width_slack: f
     }
     let radius = preset.agent.radius;
     let reach = preset.agent.forward_step + GUARD_SLACK;
+    // Within a cell of the goal, the bare body: the goal often stands against a wall, which the
+    // widened body would touch first.
+    let width_slack = if p.goal_points.iter().any(|g| g.length() < radius + 1.0) { 0.0 } else { width_slack };
     let wall = free_length(&p.walls, Vec2::X, radius + width_slack, reach);
     if wall >= reach || free_length(&p.goal_points, Vec2::X, radius, reach) + GUARD_SLACK < wall {
         return action;
@@ -659,6 +665,11 @@ mod tests {
         // 1.2 off, both pass.
         let far: Vec<Vec2> = side.iter().map(|w| Vec2::new(w.x, 1.2)).collect();
         let p = Perception { obstacles: far.clone(), walls: far, ..Default::default() };
+        assert_eq!(guard_forward(Action::Forward, &p, &preset, REFLEX_WIDTH_SLACK), Action::Forward);
+        // With the goal's face 1.5 ahead, the wall beside the way to it is tested with the bare
+        // body: the goal often stands against a wall.
+        let goal: Vec<Vec2> = (-2..=2).map(|i| Vec2::new(1.5, i as f32 * 0.1)).collect();
+        let p = Perception { obstacles: side.clone(), walls: side, goal_points: goal, goal: None };
         assert_eq!(guard_forward(Action::Forward, &p, &preset, REFLEX_WIDTH_SLACK), Action::Forward);
     }
 
