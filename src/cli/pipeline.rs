@@ -45,7 +45,8 @@ pub struct PipelineArgs {
     /// maps). Caves are left out by default: there the expert follows the wall, which a network
     /// copies badly (with `caves=40` added, and `caves=30` rollouts, DAgger reached 40% in caves,
     /// and the run took 956 s, past 15 minutes; a network trained on caves alone reached 34-72.5%
-    /// with seeds 1 and 0); `caves` is evaluated as a family the network never saw.
+    /// with seeds 1 and 0, and with `--contact-guard` and `--rollouts caves=40` DAgger on caves
+    /// alone reached 94%, in 1,043 s); `caves` is evaluated as a family the network never saw.
     #[arg(long, default_value = "random=200", value_name = "SUITE=N,...")]
     pub demos: String,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
