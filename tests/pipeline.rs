@@ -1,13 +1,20 @@
 //! `cavenav pipeline` end to end at a tiny scale: every artefact is written, the report holds
 //! all four drivers, and the same flags give the same bytes.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const TINY_MODEL: &str = "name = \"tiny\"\nconv_filters = [2]\nconv_stride = 4\nlidar_widths = [8]\nhead_widths = [8]\nprevious_action = true\n";
 
 fn cavenav(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_cavenav")).args(args).output().expect("the binary runs")
+}
+
+/// Writes the tiny model config into `dir`.
+fn tiny_model(dir: &Path) -> PathBuf {
+    let model = dir.join("tiny.toml");
+    std::fs::write(&model, TINY_MODEL).unwrap();
+    model
 }
 
 fn pipeline(out: &Path, model: &Path, extra: &[&str]) -> Output {
@@ -23,8 +30,7 @@ fn pipeline(out: &Path, model: &Path, extra: &[&str]) -> Output {
 #[test]
 fn the_pipeline_writes_every_artefact_reproducibly() {
     let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("tiny.toml");
-    std::fs::write(&model, TINY_MODEL).unwrap();
+    let model = tiny_model(dir.path());
     // The same command twice (checkpoints record their datasets' paths, so the same --out);
     // the first run is moved aside.
     let (out, a) = (dir.path().join("run"), dir.path().join("first"));
@@ -56,8 +62,7 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
 #[test]
 fn the_contact_guard_drives_the_policies_and_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("tiny.toml");
-    std::fs::write(&model, TINY_MODEL).unwrap();
+    let model = tiny_model(dir.path());
     let out = dir.path().join("run");
     let run = pipeline(&out, &model, &["--contact-guard"]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
@@ -73,8 +78,7 @@ fn the_contact_guard_drives_the_policies_and_is_named() {
 #[test]
 fn bad_pipeline_flags_are_refused_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("tiny.toml");
-    std::fs::write(&model, TINY_MODEL).unwrap();
+    let model = tiny_model(dir.path());
     let out = dir.path().join("run");
     let run = pipeline(&out, &model, &["--demos", "random=0"]);
     assert!(!run.status.success());
