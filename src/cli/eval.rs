@@ -84,7 +84,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
     let suites = suites::resolve_suites(&args.suite, &preset)?;
     let driver: cavenav_core::Driver = args.driver.into();
     let settings = args.reflexes.settings();
-    let policy = policy_plugin(args.driver, args.model.as_deref(), &settings, &preset)?;
+    let policy = policy_plugin(args.driver, args.model.as_deref(), args.reflexes, &preset)?;
     let policy_info = args.model.as_deref().map(|path| policy_info(path, &settings)).transpose()?;
     let episodes = args.shard.unwrap_or(Shard::WHOLE).episodes(args.episodes);
     if let Some(shard) = args.shard {
@@ -183,13 +183,12 @@ fn policy_info(path: &Path, settings: &PolicyDriverSettings) -> Result<PolicyInf
 pub(crate) fn policy_plugin(
     driver: DriverArg,
     model: Option<&Path>,
-    settings: &PolicyDriverSettings,
+    reflexes: Reflexes,
     preset: &Preset,
 ) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
     let Some(path) = model else {
         ensure!(driver != DriverArg::Policy, "--driver policy needs --model FILE");
-        Reflexes { nudge_oscillation: settings.nudge_oscillation, contact_guard: settings.contact_guard }
-            .check_driver(false)?;
+        reflexes.check_driver(false)?;
         return Ok(None);
     };
     if driver != DriverArg::Policy {
@@ -199,7 +198,7 @@ pub(crate) fn policy_plugin(
         );
     }
     let model = load_model(path, preset)?;
-    Ok(Some((model, PolicyDriverPlugin { settings: settings.clone() })))
+    Ok(Some((model, PolicyDriverPlugin { settings: reflexes.settings() })))
 }
 
 /// Loads a checkpoint once (the Apps of all suites share it) and checks it against the preset.

@@ -67,7 +67,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     ensure!((1..=64).contains(&args.scale), "--scale must be 1..=64");
     ensure!((1..=64).contains(&args.cell_px), "--cell-px must be 1..=64");
     let preset = assets::load_preset(&args.preset)?;
-    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), &args.reflexes.settings(), &preset)?;
+    let policy = super::eval::policy_plugin(args.driver, args.model.as_deref(), args.reflexes, &preset)?;
     let suite = match (&args.suite, &args.map) {
         (Some(name), None) => suites::resolve_suite(name, &preset)?,
         (None, Some(path)) => suites::resolve_suite(&path.to_string_lossy(), &preset)?,
