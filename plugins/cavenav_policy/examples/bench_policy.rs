@@ -96,7 +96,7 @@ fn batch_data(
 ) -> (Vec<u8>, Vec<f32>, Vec<usize>) {
     let pixels = n * config.image_height * config.image_width * config.image_channels;
     let images = (0..pixels).map(|_| rng.random()).collect();
-    let lidar = (0..n * config.lidar_rays)
+    let lidar = (0..n * config.vector_inputs())
         .map(|_| rng.random_range(0.0..0.93))
         .collect();
     let labels = (0..n)

@@ -166,12 +166,6 @@ impl ConvGeometry {
         (BLOCK_FLOATS / (self.out_w * self.patch_len()).max(1)).clamp(1, self.out_h)
     }
 
-    /// Input rows per block of the input-gradient pass (patches of `kernel^2 * out_c`).
-    pub(crate) fn in_rows_per_block(&self) -> usize {
-        let patch = self.kernel * self.kernel * self.out_c;
-        (BLOCK_FLOATS / (self.in_w * patch).max(1)).clamp(1, self.in_h)
-    }
-
     /// Number of output-row blocks per sample.
     pub(crate) fn out_blocks(&self) -> usize {
         self.out_h.div_ceil(self.out_rows_per_block())

@@ -5,7 +5,7 @@
 //!   matrix view (row `p` starts `in_c` floats after row `p - 1`), multiplied by one kernel row
 //!   `ky` at a time. Each padded image row then carries `kernel - 1` wrap-around outputs that
 //!   are simply not copied out.
-//! - [`im2col`] for any stride: explicit patch matrices, and a gather for the input gradient.
+//! - [`im2col`] for any stride: explicit patch matrices, scattered back (col2im) for the input gradient.
 //!
 //! Layouts: input and output NHWC, weights HWIO (`[ky][kx][ci][co]`, i.e. a
 //! `[k * k * in_c, out_c]` row-major matrix whose rows match a patch `[(ky * k + kx) * in_c + ci]`).
