@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, band_jobs, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -89,10 +89,6 @@ fn add_into(dst: &mut [f32], src: &[f32]) {
 }
 
 /// Forward pass (see [`super::forward`]).
-///
-/// Each band's product is taken channels first (`[out_c, pixels]`): the gemm crate vectorises
-/// the destination's contiguous axis, which is then the long one (pixels), not the 8 or 16
-/// filters; the epilogue writes it back channels last.
 pub(crate) fn forward(
     g: &ConvGeometry,
     x: &[f32],
@@ -104,35 +100,34 @@ pub(crate) fn forward(
 ) {
     let rows = g.out_rows_per_block();
     let (patch, oc) = (g.patch_len(), g.out_c);
-    let weights_t = MatRef::row_major(w, patch, oc).t();
+    let weights = MatRef::row_major(w, patch, oc);
     let jobs = band_jobs(out, mask, g.out_sample_len(), rows * g.out_w * oc);
     jobs.into_par_iter().for_each(
         |BandJob {
              sample,
              band,
              out,
-             mask,
+             mut mask,
          }| {
             let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
             let pixels = out.len() / oc;
             with_scratch([pixels * patch, pixels * oc, 0], |[col, acc, _]| {
                 im2col(g, x_b, band * rows, pixels / g.out_w, col);
                 sgemm(
-                    MatMut::row_major(acc, oc, pixels),
+                    MatMut::row_major(acc, pixels, oc),
                     false,
-                    weights_t,
-                    MatRef::row_major(col, pixels, patch).t(),
+                    MatRef::row_major(col, pixels, patch),
+                    weights,
                 );
-                for (co, (plane, &bias)) in acc.chunks_exact(pixels).zip(b).enumerate() {
-                    for (p, &v) in plane.iter().enumerate() {
-                        let y = v + bias;
-                        out[p * oc + co] = if relu && y <= 0.0 { 0.0 } else { y };
-                    }
-                }
-                if let Some(mask) = mask {
-                    for (m, v) in mask.iter_mut().zip(out.iter()) {
-                        *m = *v > 0.0;
-                    }
+                for p in 0..pixels {
+                    let px_mask = mask.as_deref_mut().map(|m| &mut m[p * oc..(p + 1) * oc]);
+                    finish_pixel(
+                        &mut out[p * oc..(p + 1) * oc],
+                        &acc[p * oc..(p + 1) * oc],
+                        b,
+                        relu,
+                        px_mask,
+                    );
                 }
             });
         },
@@ -140,8 +135,9 @@ pub(crate) fn forward(
 }
 
 /// Weight and bias gradients (see [`super::backward_params`]). The per-block partial weight
-/// gradients are taken transposed (`[out_c, patch_len]`, the long axis contiguous, as in
-/// [`forward`]) and transposed back once after the fixed-order sum.
+/// gradients are taken transposed (`[out_c, patch_len]`): the gemm crate vectorises the
+/// destination's contiguous axis, which is then the long one (48 or 128 taps), not the 8 or 16
+/// filters. They are transposed back once after the fixed-order sum.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let rows = g.out_rows_per_block();
     let blocks = g.out_blocks();
