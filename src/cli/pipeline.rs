@@ -35,7 +35,7 @@ pub const VALIDATION_SEED: u64 = 2000;
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 1;
 
-/// Arguments of `cavenav pipeline`. The defaults finish in about 12-13 minutes on 2 CPU cores.
+/// Arguments of `cavenav pipeline`. The defaults finish in about 12 minutes on 2 CPU cores.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
