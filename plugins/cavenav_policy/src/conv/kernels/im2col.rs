@@ -8,41 +8,47 @@ use super::{BandJob, band_jobs, finish_pixel, partials_buffer, reduce_partials, 
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
+/// Walks the patch of output pixel `(oy, ox)` as runs of consecutive floats:
+/// `f(offset in the patch, offset in the sample's input or None for padding, length)`.
+/// Runs are whole kernel rows where the window lies inside the image, else single pixels.
+#[inline]
+fn patch_runs(g: &ConvGeometry, oy: usize, ox: usize, mut f: impl FnMut(usize, Option<usize>, usize)) {
+    let (k, s, c) = (g.kernel, g.stride, g.in_c);
+    let kc = k * c;
+    let ix0 = (ox * s) as isize - g.pad_left as isize;
+    for ky in 0..k {
+        let iy = (oy * s + ky) as isize - g.pad_top as isize;
+        if iy < 0 || iy >= g.in_h as isize {
+            f(ky * kc, None, kc);
+            continue;
+        }
+        let row = iy as usize * g.in_w;
+        if ix0 >= 0 && ix0 as usize + k <= g.in_w {
+            f(ky * kc, Some((row + ix0 as usize) * c), kc);
+        } else {
+            for kx in 0..k {
+                let ix = ix0 + kx as isize;
+                let inside = ix >= 0 && ix < g.in_w as isize;
+                f(ky * kc + kx * c, inside.then(|| (row + ix as usize) * c), c);
+            }
+        }
+    }
+}
+
 /// Writes the patches of output rows `oy0..oy0 + rows` of one sample `x` (HWC) into `col`
 /// (`[rows * out_w, patch_len]`, row-major). Padding reads as zero.
 fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32]) {
-    let (k, s, c) = (g.kernel, g.stride, g.in_c);
     let patch = g.patch_len();
-    let kc = k * c;
-    let row_len = g.in_w * c;
     for r in 0..rows {
-        let oy = oy0 + r;
         for ox in 0..g.out_w {
             let dst = &mut col[(r * g.out_w + ox) * patch..][..patch];
-            let ix0 = (ox * s) as isize - g.pad_left as isize;
-            for ky in 0..k {
-                let seg = &mut dst[ky * kc..(ky + 1) * kc];
-                let iy = (oy * s + ky) as isize - g.pad_top as isize;
-                if iy < 0 || iy >= g.in_h as isize {
-                    seg.fill(0.0);
-                    continue;
+            patch_runs(g, oy0 + r, ox, |at, src, len| {
+                let seg = &mut dst[at..at + len];
+                match src {
+                    Some(i) => seg.copy_from_slice(&x[i..i + len]),
+                    None => seg.fill(0.0),
                 }
-                let row = &x[iy as usize * row_len..][..row_len];
-                if ix0 >= 0 && ix0 as usize + k <= g.in_w {
-                    let start = ix0 as usize * c;
-                    seg.copy_from_slice(&row[start..start + kc]);
-                } else {
-                    for kx in 0..k {
-                        let ix = ix0 + kx as isize;
-                        let px = &mut seg[kx * c..(kx + 1) * c];
-                        if ix < 0 || ix >= g.in_w as isize {
-                            px.fill(0.0);
-                        } else {
-                            px.copy_from_slice(&row[ix as usize * c..][..c]);
-                        }
-                    }
-                }
-            }
+            });
         }
     }
 }
@@ -50,33 +56,15 @@ fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32])
 /// Adds the patch rows of one sample's `col` (`[out_h * out_w, patch_len]`) back onto the
 /// input pixels they were read from (the adjoint of [`im2col`]); padding taps are dropped.
 fn col2im(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
-    let (k, s, c) = (g.kernel, g.stride, g.in_c);
     let patch = g.patch_len();
-    let kc = k * c;
-    let row_len = g.in_w * c;
     for oy in 0..g.out_h {
         for ox in 0..g.out_w {
             let src = &col[(oy * g.out_w + ox) * patch..][..patch];
-            let ix0 = (ox * s) as isize - g.pad_left as isize;
-            for ky in 0..k {
-                let iy = (oy * s + ky) as isize - g.pad_top as isize;
-                if iy < 0 || iy >= g.in_h as isize {
-                    continue;
+            patch_runs(g, oy, ox, |at, dst, len| {
+                if let Some(i) = dst {
+                    add_into(&mut dx[i..i + len], &src[at..at + len]);
                 }
-                let seg = &src[ky * kc..(ky + 1) * kc];
-                let row = &mut dx[iy as usize * row_len..][..row_len];
-                if ix0 >= 0 && ix0 as usize + k <= g.in_w {
-                    let start = ix0 as usize * c;
-                    add_into(&mut row[start..start + kc], seg);
-                } else {
-                    for kx in 0..k {
-                        let ix = ix0 + kx as isize;
-                        if ix >= 0 && ix < g.in_w as isize {
-                            add_into(&mut row[ix as usize * c..][..c], &seg[kx * c..(kx + 1) * c]);
-                        }
-                    }
-                }
-            }
+            });
         }
     }
 }
