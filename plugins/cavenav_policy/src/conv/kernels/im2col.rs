@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -66,13 +66,6 @@ fn col2im(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
                 }
             });
         }
-    }
-}
-
-#[inline]
-fn add_into(dst: &mut [f32], src: &[f32]) {
-    for (d, v) in dst.iter_mut().zip(src) {
-        *d += v;
     }
 }
 

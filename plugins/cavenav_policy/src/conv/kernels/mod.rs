@@ -161,14 +161,20 @@ fn reduce_partials(partials: Vec<f32>, weights: usize, biases: usize) -> (Vec<f3
         .enumerate()
         .for_each(|(ci, dst)| {
             for part in partials.chunks_exact(part_len) {
-                for (a, v) in dst.iter_mut().zip(&part[ci * CHUNK..]) {
-                    *a += v;
-                }
+                add_into(dst, &part[ci * CHUNK..]);
             }
         });
     crate::pool::F32.give(partials);
     let db = total.split_off(weights);
     (total, db)
+}
+
+/// `dst[i] += src[i]` over the shorter of the two.
+#[inline]
+fn add_into(dst: &mut [f32], src: &[f32]) {
+    for (d, v) in dst.iter_mut().zip(src) {
+        *d += v;
+    }
 }
 
 /// `act(v + bias)` for one output pixel's channels.

@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -140,9 +140,7 @@ pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec
                     );
                 }
                 for px in grad.chunks_exact(oc) {
-                    for (acc, v) in part_b.iter_mut().zip(px) {
-                        *acc += v;
-                    }
+                    add_into(part_b, px);
                 }
             });
         });
