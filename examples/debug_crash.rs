@@ -4,7 +4,8 @@
 //! with the policy driver and the contact guard, and on a crash prints the last pose, the
 //! action, the touched wall's nearest point (distance, bearing from the last heading) and what
 //! the sensors showed near it.
-use bevy_ecs::prelude::*;
+use anyhow::{Context, Result, bail};
+use bevy_ecs::query::With;
 use cavenav::prelude::*;
 use cavenav::sim::RunSpec;
 use cavenav_policy::{Checkpoint, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel};
@@ -27,15 +28,22 @@ fn nearest_wall(map: &CaveMap, p: Vec2) -> (f32, Vec2) {
     best
 }
 
-fn main() {
+fn main() -> Result<()> {
     let a: Vec<String> = std::env::args().collect();
+    if a.len() < 4 {
+        bail!("usage: debug_crash MODEL SUITE EPISODE... (GUARD=0 turns the contact guard off)");
+    }
     let preset = Preset::paper();
-    let net = Checkpoint::load(&a[1]).unwrap().net;
-    let model = PolicyModel::new(net, &preset).unwrap();
+    let net = Checkpoint::load(&a[1]).with_context(|| format!("loading the model {}", a[1]))?.net;
+    let model = PolicyModel::new(net, &preset)?;
     let guard = std::env::var("GUARD").map_or(true, |v| v != "0");
     let settings = PolicyDriverSettings { contact_guard: guard, ..Default::default() };
-    let suite = resolve_suite(&a[2], &preset).unwrap();
-    for ep in a[3..].iter().map(|e| e.parse::<u64>().unwrap()) {
+    let suite = resolve_suite(&a[2], &preset)?;
+    let episodes = a[3..]
+        .iter()
+        .map(|e| e.parse::<u64>().with_context(|| format!("episode `{e}` is not an index")))
+        .collect::<Result<Vec<u64>>>()?;
+    for ep in episodes {
         let spec = RunSpec { preset: preset.clone(), suite: suite.clone(), seed: 0, episodes: vec![ep], envs: 1, driver: Driver::Policy };
         let plugin = PolicyDriverPlugin { settings: settings.clone() };
         let model = model.clone();
@@ -48,12 +56,12 @@ fn main() {
         loop {
             run.tick();
             let world = run.app_mut().world_mut();
-            let map = world.query::<&CaveMap>().iter(world).next().cloned().unwrap();
+            let map = world.query::<&CaveMap>().iter(world).next().cloned().context("no map")?;
             let mut q = world.query_filtered::<(&Pose, &Lidar, &Camera, &Action, &Contacts), With<Agent>>();
-            let (pose, lidar, camera, action, contacts) = q.single(world).unwrap();
+            let (pose, lidar, camera, action, contacts) = q.single(world).context("not one agent")?;
             history.push(*action);
             if contacts.wall && !contacts.goal {
-                let prev = last.unwrap();
+                let prev = last.unwrap_or(*pose);
                 let (plidar, pcamera) = (lidar.clone(), camera.clone());
                 let (d, q) = nearest_wall(&map, pose.position);
                 let rel = q - prev.position;
@@ -88,4 +96,5 @@ fn main() {
             println!("ep {ep}: {:?} after {} steps", e.outcome, e.steps);
         }
     }
+    Ok(())
 }
