@@ -8,12 +8,17 @@ use std::path::Path;
 
 use crate::assets;
 
+/// Step limit of an `approach` episode: about 4x the oracle's mean drive there (123 steps), so a
+/// recording that has turned away from the goal ends soon.
+pub const APPROACH_MAX_STEPS: u32 = 500;
+
 /// Suites known by name.
-pub const SUITE_NAMES: &[&str] = &["test1", "test2", "test3", "random", "caves"];
+pub const SUITE_NAMES: &[&str] = &["test1", "test2", "test3", "random", "caves", "approach"];
 
 /// The suite called `name`: `test1`..`test3` (fixed maps, a goal drawn per episode), `random`
 /// (a fresh winding map per episode: the paper's Monte Carlo), `caves` (a fresh cave per episode),
-/// or the path of a map file (`.txt` or `.png`), used as a fixed map.
+/// `approach` (a fresh winding map per episode, the agent started a short drive from the goal
+/// facing a random way: demonstrations of the last stretch), or the path of a map file (`.txt` or `.png`), used as a fixed map.
 pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
     let fixed = |map, name: &str| Suite {
         name: name.to_string(),
@@ -30,6 +35,13 @@ pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
                 name: name.into(),
                 source: MapSource::Generated(Generator::Winding),
                 max_steps: preset.episode.max_steps,
+            });
+        }
+        "approach" => {
+            return Ok(Suite {
+                name: name.into(),
+                source: MapSource::Approach(Generator::Winding),
+                max_steps: preset.episode.max_steps.min(APPROACH_MAX_STEPS),
             });
         }
         "caves" => {
@@ -73,4 +85,31 @@ pub fn resolve_suites(list: &str, preset: &Preset) -> Result<Vec<Suite>> {
         bail!("no suite given: choose from {}", SUITE_NAMES.join(", "));
     }
     names.into_iter().map(|n| resolve_suite(n, preset)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn approach_episodes_start_near_their_goal_with_a_short_limit() {
+        let preset = Preset::paper();
+        let approach = resolve_suite("approach", &preset).unwrap();
+        let random = resolve_suite("random", &preset).unwrap();
+        assert_eq!(approach.max_steps, APPROACH_MAX_STEPS);
+        let mut moved = 0;
+        for index in 0..10 {
+            let setup = approach.setup(&preset, 0, index).unwrap();
+            let goal = setup.goal.as_vec2() + glam::Vec2::splat(0.5);
+            let reach = cavenav_world::APPROACH_MAX_PATH as f32 + preset.agent.radius + 1.0;
+            assert!(setup.map.start.distance(goal) <= reach, "episode {index}: start too far from the goal");
+            // A winding map's own start is always at heading -90.
+            moved += usize::from(setup.map.start_heading_deg != -90.0);
+        }
+        assert!(moved >= 5, "the start heading follows the goal, not the map");
+        // The same seed and index give the same episode; the suite name gives its own seeds.
+        let a = approach.setup(&preset, 0, 3).unwrap();
+        assert_eq!((a.map.start, a.goal), { let b = approach.setup(&preset, 0, 3).unwrap(); (b.map.start, b.goal) });
+        assert_ne!(a.seed, random.setup(&preset, 0, 3).unwrap().seed);
+    }
 }

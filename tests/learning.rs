@@ -326,6 +326,7 @@ fn train_refuses_bad_input_before_training() {
     check(fx.train_args(s(&bare), m, o, &[]), &["bare", "no episodes"]);
     check(fx.train_args(d, m, o, &["--epochs", "0"]), &["--epochs"]);
     check(fx.train_args(d, m, o, &["--batch", "0"]), &["--batch"]);
+    check(fx.train_args(d, m, o, &["--epoch-samples", "0"]), &["--epoch-samples"]);
     check(fx.train_args(d, m, o, &["--val", "1"]), &["--val"]);
     check(fx.train_args(d, m, o, &["--lr=-1"]), &["--lr"]);
     // --out below a regular file cannot be written.
@@ -437,6 +438,11 @@ fn dagger_data_carry_expert_labels_and_training_continues_from_a_checkpoint() {
     assert!(err.contains("4 episodes"), "both datasets are read: {err}");
     let metrics = std::fs::read_to_string(next.with_extension("metrics.json")).unwrap();
     assert!(metrics.contains("\"init\""), "{metrics}");
+    // --epoch-samples: each epoch draws that many of the shuffled frames.
+    let sampled = fx.path("sampled.safetensors");
+    succeeds(&[&args[..], &["--batch", "4", "--epoch-samples", "10", "--out", s(&sampled)]].concat());
+    let metrics = std::fs::read_to_string(sampled.with_extension("metrics.json")).unwrap();
+    assert!(metrics.contains("\"steps\": 3,") && metrics.contains("\"epoch_samples\": \"10\""), "{metrics}");
     // --init fixes the network: another config is refused.
     let err = fails(&[&args[..], &["--model-config", s(&fx.model()), "--out", s(&next)]].concat());
     assert!(err.contains("--init"), "{err}");

@@ -60,19 +60,23 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
 }
 
 #[test]
-fn the_contact_guard_drives_the_policies_and_is_named() {
+fn the_contact_guard_drives_the_policies_unless_turned_off_and_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let model = tiny_model(dir.path());
-    let out = dir.path().join("run");
-    let run = pipeline(&out, &model, &["--contact-guard"]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(md.contains("with the contact guard, in DAgger's rollouts too"), "{md}");
-    assert!(md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"), "{md}");
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    let guard = |name: &str| json["drivers"].as_array().unwrap().iter().find(|d| d["name"] == name).unwrap()["report"]["policy"]["contact_guard"].clone();
-    assert_eq!((guard("bc"), guard("dagger")), (serde_json::json!(true), serde_json::json!(true)));
-    assert!(json["drivers"][0]["report"]["policy"].is_null(), "the expert drives alone");
+    let guard = |json: &serde_json::Value, name: &str| {
+        json["drivers"].as_array().unwrap().iter().find(|d| d["name"] == name).unwrap()["report"]["policy"]["contact_guard"].clone()
+    };
+    for (extra, on) in [(&[][..], true), (&["--no-contact-guard"][..], false)] {
+        let out = dir.path().join(format!("run-{on}"));
+        let run = pipeline(&out, &model, extra);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert_eq!(md.contains("with the contact guard, in DAgger's rollouts too"), on, "{md}");
+        assert_eq!(md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"), on, "{md}");
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!((guard(&json, "bc"), guard(&json, "dagger")), (serde_json::json!(on), serde_json::json!(on)));
+        assert!(json["drivers"][0]["report"]["policy"].is_null(), "the expert drives alone");
+    }
 }
 
 #[test]

@@ -67,7 +67,7 @@ pub struct CollectArgs {
     /// The policy driver's rules beyond the network (as `eval`'s); the labels stay the expert's.
     #[command(flatten)]
     pub reflexes: super::eval::Reflexes,
-    /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
+    /// Comma-separated suites: test1, test2, test3, random, caves, approach, or map files.
     #[arg(long, default_value = "random")]
     pub suite: String,
     /// Episodes per suite.

@@ -23,7 +23,7 @@ pub struct EvalArgs {
     pub model: Option<PathBuf>,
     #[command(flatten)]
     pub reflexes: Reflexes,
-    /// Comma-separated suites: test1, test2, test3, random, caves, or map files.
+    /// Comma-separated suites: test1, test2, test3, random, caves, approach, or map files.
     #[arg(long, default_value = "test1,test2,test3,random,caves")]
     pub suite: String,
     /// Episodes per suite.

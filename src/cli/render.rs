@@ -15,7 +15,7 @@ use crate::{assets, suites};
 /// Arguments of `cavenav render`.
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// Suite of the episode (test1, test2, test3, random, caves).
+    /// Suite of the episode (test1, test2, test3, random, caves, approach).
     #[arg(long, conflicts_with = "map", required_unless_present = "map")]
     pub suite: Option<String>,
     /// Index of the episode within the suite (as in `cavenav eval`).

@@ -31,7 +31,7 @@ pub enum HeadlessDriver {
 /// Arguments of `cavenav teleop`.
 #[derive(Args, Debug)]
 pub struct TeleopArgs {
-    /// Suite of the episodes (test1, test2, test3, random, caves): the next episode's map and goal
+    /// Suite of the episodes (test1, test2, test3, random, caves, approach): the next episode's map and goal
     /// come from the next seed.
     #[arg(long, conflicts_with = "map")]
     pub suite: Option<String>,

@@ -24,7 +24,7 @@ use std::time::Instant;
 
 use cavenav_core::{Action, FeatureSpec, FeatureValue, SeedStream, derive_seed};
 use cavenav_policy::{InputBatch, InputLayout, InputRows, ModelConfig, PolicyError, PolicyNet, TrainConfig};
-use cavenav_recorder::Dataset;
+use cavenav_recorder::{Dataset, DatasetError, EpisodeFrames, EpisodeRecord};
 
 use super::progress;
 use crate::report::write_atomic;
@@ -56,6 +56,10 @@ pub struct TrainArgs {
     /// Passes over the training set.
     #[arg(long, default_value_t = 10)]
     pub epochs: usize,
+    /// Frames of each epoch: the first N of that epoch's shuffle of the training set, so
+    /// that every epoch draws a fresh sample (default: all of them).
+    #[arg(long, value_name = "N")]
+    pub epoch_samples: Option<usize>,
     /// Samples per SGD step (the paper: 1).
     #[arg(long, default_value_t = 1)]
     pub batch: usize,
@@ -116,6 +120,7 @@ impl LrSchedule {
 pub fn run(args: TrainArgs) -> Result<()> {
     ensure!(args.epochs >= 1, "--epochs must be at least 1");
     ensure!(args.batch >= 1, "--batch must be at least 1");
+    ensure!(args.epoch_samples != Some(0), "--epoch-samples must be at least 1");
     check_lr("--lr", args.lr)?;
     check_class_weights(&args.class_weights)?;
     ensure!(
@@ -355,49 +360,64 @@ impl Frames {
     /// Appends the frames of one dataset, whose episodes get the keys `key_base + index`.
     fn load_one(&mut self, dataset: &Dataset, key_base: u64, layout: &InputLayout, bar: &indicatif::ProgressBar) -> Result<()> {
         for (i, record) in dataset.episodes().iter().enumerate() {
-            let episode = match dataset.load_episode(i) {
-                Ok(episode) => episode,
-                Err(e) => {
-                    bar.inc(record.length);
-                    self.skipped += 1;
-                    bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
-                    continue;
-                }
-            };
-            bar.inc(episode.len() as u64);
-            let first = self.len();
-            let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
-            let mut previous = (i64::MIN, Action::default());
-            for t in 0..episode.len() {
-                let frame_index = episode.frame_index()[t];
-                values.clear();
-                values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
-                let problem = if values.len() != layout.specs().len() {
-                    Some("a feature of the model is missing".to_string())
-                } else {
-                    non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
-                };
-                if let Some(problem) = problem {
-                    self.truncate(first);
-                    self.skipped += 1;
-                    let chunk = dataset.dir().join(&record.chunk);
-                    bar.suspend(|| {
-                        eprintln!(
-                            "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
-                            record.episode_index,
-                            chunk.display(),
-                        );
-                    });
-                    break;
-                }
-                // The action applied at the previous frame: the reset value at an episode's start.
-                let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
-                layout.push(&mut self.rows, &values, before)?;
-                previous = (frame_index, episode.actions()[t]);
-                let target = episode.target(t).context("a frame without a label")?;
-                self.labels.push(target.label());
-                self.episode_of.push(key_base + record.episode_index);
+            self.append_episode(dataset, record, dataset.load_episode(i), key_base, layout, bar)?;
+        }
+        Ok(())
+    }
+
+    /// Appends one episode's frames, or skips it with a warning when its chunk could not be
+    /// read or holds a bad value.
+    fn append_episode(
+        &mut self,
+        dataset: &Dataset,
+        record: &EpisodeRecord,
+        episode: Result<EpisodeFrames, DatasetError>,
+        key_base: u64,
+        layout: &InputLayout,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<()> {
+        let episode = match episode {
+            Ok(episode) => episode,
+            Err(e) => {
+                bar.inc(record.length);
+                self.skipped += 1;
+                bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
+                return Ok(());
             }
+        };
+        bar.inc(episode.len() as u64);
+        let first = self.len();
+        let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
+        let mut previous = (i64::MIN, Action::default());
+        for t in 0..episode.len() {
+            let frame_index = episode.frame_index()[t];
+            values.clear();
+            values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
+            let problem = if values.len() != layout.specs().len() {
+                Some("a feature of the model is missing".to_string())
+            } else {
+                non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
+            };
+            if let Some(problem) = problem {
+                self.truncate(first);
+                self.skipped += 1;
+                let chunk = dataset.dir().join(&record.chunk);
+                bar.suspend(|| {
+                    eprintln!(
+                        "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
+                        record.episode_index,
+                        chunk.display(),
+                    );
+                });
+                break;
+            }
+            // The action applied at the previous frame: the reset value at an episode's start.
+            let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
+            layout.push(&mut self.rows, &values, before)?;
+            previous = (frame_index, episode.actions()[t]);
+            let target = episode.target(t).context("a frame without a label")?;
+            self.labels.push(target.label());
+            self.episode_of.push(key_base + record.episode_index);
         }
         Ok(())
     }
@@ -541,7 +561,7 @@ struct Trainer<'a> {
 }
 
 impl Trainer<'_> {
-    /// One pass over the shuffled training set, then validation, checkpoint, metrics and plot.
+    /// One pass over the shuffled training set (its first `--epoch-samples`), then validation, checkpoint, metrics and plot.
     fn epoch(&mut self, net: &mut PolicyNet, epoch: usize) -> Result<()> {
         let args = self.args;
         let mut order = self.split.train.clone();
@@ -550,6 +570,7 @@ impl Trainer<'_> {
             SeedStream::Training,
             epoch as u64,
         )));
+        order.truncate(args.epoch_samples.unwrap_or(usize::MAX));
         let steps = order.len().div_ceil(args.batch);
         let window = steps.div_ceil(CURVE_POINTS_PER_EPOCH);
         let bar = progress(steps as u64, &format!("epoch {epoch}"));
@@ -633,6 +654,9 @@ impl Trainer<'_> {
         put("val_fraction", args.val.to_string());
         put("epochs", self.history.len().to_string());
         put("epochs_planned", args.epochs.to_string());
+        if let Some(n) = args.epoch_samples {
+            put("epoch_samples", n.to_string());
+        }
         put("batch", args.batch.to_string());
         if args.lr_schedule != LrSchedule::Constant {
             put("lr_schedule", args.lr_schedule.name().to_string());

@@ -21,6 +21,8 @@ pub enum SeedStream {
     Sensor = 5,
     /// Training: shuffling and initialisation.
     Training = 6,
+    /// Where an approach episode starts (see `cavenav_world::start_near_goal`).
+    Start = 7,
 }
 
 #[inline]

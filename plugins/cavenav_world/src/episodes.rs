@@ -9,7 +9,7 @@ use cavenav_core::{
 use glam::UVec2;
 use rayon::prelude::*;
 
-use crate::{place_goal, Generator, WorldError};
+use crate::{place_goal, start_near_goal, Generator, WorldError};
 
 /// Where the maps of a suite's episodes come from.
 #[derive(Clone, Debug)]
@@ -19,6 +19,10 @@ pub enum MapSource {
     Fixed(CaveMap),
     /// A fresh map per episode from a generator.
     Generated(Generator),
+    /// A fresh map per episode from a generator, with the start moved a short drive from the
+    /// goal, facing a random way (see [`crate::start_near_goal`]): episodes that end in an
+    /// approach, for demonstrations.
+    Approach(Generator),
 }
 
 /// A named family of episodes: the map source and the step limit.
@@ -64,12 +68,15 @@ impl Suite {
         let seed = self.episode_seed(master_seed, index);
         let mut map = match &self.source {
             MapSource::Fixed(map) => map.clone(),
-            MapSource::Generated(generator) => generator.generate(preset, seed)?,
+            MapSource::Generated(generator) | MapSource::Approach(generator) => generator.generate(preset, seed)?,
         };
         let goal = match (&self.source, map.goal()) {
             (MapSource::Fixed(_), Some(goal)) => goal,
             _ => place_goal(&mut map, seed, preset.agent.radius)?,
         };
+        if matches!(self.source, MapSource::Approach(_)) {
+            start_near_goal(&mut map, seed, goal, preset.agent.radius)?;
+        }
         Ok(EpisodeSetup { index, seed, map, goal, max_steps: self.max_steps })
     }
 }

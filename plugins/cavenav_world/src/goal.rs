@@ -10,10 +10,10 @@ use crate::{touchable_cells, WorldError};
 /// Gap, in cells, kept between the body at the start and the goal cell: a goal cell lies
 /// farther than `radius + GOAL_MIN_GAP` from the start position (measured to the nearest point
 /// of the cell's square).
-const GOAL_MIN_GAP: f32 = 2.0;
+pub(crate) const GOAL_MIN_GAP: f32 = 2.0;
 
 /// Squared distance from `p` to the unit square of cell `(x, y)`.
-fn cell_distance2(p: Vec2, x: u32, y: u32) -> f32 {
+pub(crate) fn cell_distance2(p: Vec2, x: u32, y: u32) -> f32 {
     let lo = Vec2::new(x as f32, y as f32);
     (lo - p).max(p - (lo + Vec2::ONE)).max(Vec2::ZERO).length_squared()
 }

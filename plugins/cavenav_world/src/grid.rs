@@ -102,6 +102,28 @@ pub(crate) fn flood_fill(mask: &[bool], dims: Dims, seeds: &[usize], out: &mut [
     }
 }
 
+/// Breadth-first path lengths, in 4-neighbour steps, from the nearest of `seeds` to every cell
+/// of `mask` (`u32::MAX` where no path inside `mask` leads). Seeds outside the mask are skipped.
+pub(crate) fn path_lengths(mask: &[bool], dims: Dims, seeds: &[usize]) -> Vec<u32> {
+    let mut lengths = vec![u32::MAX; dims.len()];
+    let mut queue = std::collections::VecDeque::new();
+    for &s in seeds {
+        if mask[s] && lengths[s] == u32::MAX {
+            lengths[s] = 0;
+            queue.push_back(s);
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        for n in dims.neighbours(i) {
+            if mask[n] && lengths[n] == u32::MAX {
+                lengths[n] = lengths[i] + 1;
+                queue.push_back(n);
+            }
+        }
+    }
+    lengths
+}
+
 /// Connected components of `mask`: a label per cell ([`NO_LABEL`] outside the mask) and the
 /// size of each component. Labels are numbered in row-major order of each component's first cell.
 pub(crate) fn label_components(mask: &[bool], dims: Dims) -> (Vec<u32>, Vec<u32>) {

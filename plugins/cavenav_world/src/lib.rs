@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+mod approach;
 mod caves;
 mod clearance;
 mod error;
@@ -14,6 +15,7 @@ mod text;
 mod winding;
 mod episodes;
 
+pub use approach::{start_near_goal, APPROACH_MAX_PATH};
 pub use caves::{generate_caves, CavesMap};
 pub use clearance::{clearance_grid, reachable_centres, touchable_cells};
 pub use error::{Location, MapFileProblem, WorldError};
