@@ -223,7 +223,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     let mut current = layout.bc.clone();
     for round in 1..=args.dagger_rounds {
         header(format!(
-            "DAgger round {round}/{}: policy rollouts ({}) labelled by the expert, {} epoch(s) of {} over all data",
+            "DAgger round {round}/{}: policy rollouts ({}) labelled by the expert, {} epoch(s) of {} (demonstrations and rollouts)",
             args.dagger_rounds, args.rollouts, args.dagger_epochs, samples_text(args.dagger_samples)
         ));
         let seed = DEFAULT_COLLECT_SEED + u64::from(round);
