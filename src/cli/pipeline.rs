@@ -39,7 +39,7 @@ pub const VALIDATION_SEED: u64 = 2000;
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 2;
 
-/// Arguments of `cavenav pipeline`. The defaults finish in about 14 minutes on 2 CPU cores.
+/// Arguments of `cavenav pipeline`. The defaults took 15 minutes on 2 Xeon cores, 19 on 2 EPYC cores.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
