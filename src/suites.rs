@@ -8,7 +8,7 @@ use std::path::Path;
 
 use crate::assets;
 
-/// Step limit of an `approach` episode: about 4x the oracle's mean drive there (123 steps), so a
+/// Step limit of an `approach` episode: about 4x the oracle's mean drive there (114 steps), so a
 /// recording that has turned away from the goal ends soon.
 pub const APPROACH_MAX_STEPS: u32 = 500;
 
@@ -18,7 +18,8 @@ pub const SUITE_NAMES: &[&str] = &["test1", "test2", "test3", "random", "caves",
 /// The suite called `name`: `test1`..`test3` (fixed maps, a goal drawn per episode), `random`
 /// (a fresh winding map per episode: the paper's Monte Carlo), `caves` (a fresh cave per episode),
 /// `approach` (a fresh winding map per episode, the agent started a short drive from the goal
-/// facing a random way: demonstrations of the last stretch), or the path of a map file (`.txt` or `.png`), used as a fixed map.
+/// facing a random way: demonstrations of the last stretch), or the path of a map file (`.txt`
+/// or `.png`), used as a fixed map.
 pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
     let fixed = |map, name: &str| Suite {
         name: name.to_string(),

@@ -39,7 +39,8 @@ pub const VALIDATION_SEED: u64 = 2000;
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 2;
 
-/// Arguments of `cavenav pipeline`. The defaults took 15 minutes on 2 Xeon cores, 19 on 2 EPYC cores.
+/// Arguments of `cavenav pipeline`. The defaults took 15 minutes on 2 Xeon cores, 19 on 2 EPYC
+/// cores.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
@@ -463,7 +464,8 @@ fn write_reports(args: &PipelineArgs, reports: &[(&'static str, EvalReport)], se
         LrSchedule::Constant => String::new(),
         other => format!(", {} schedule", other.name()),
     };
-    let reflexes = match (args.nudge_oscillation, !args.no_contact_guard) {
+    let rules = args.reflexes();
+    let reflexes = match (rules.nudge_oscillation, rules.contact_guard) {
         (false, false) => "",
         (true, false) => " The policies drive with the oscillation nudge, in DAgger's rollouts too.",
         (false, true) => " The policies drive with the contact guard, in DAgger's rollouts too.",

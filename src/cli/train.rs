@@ -24,7 +24,7 @@ use std::time::Instant;
 
 use cavenav_core::{Action, FeatureSpec, FeatureValue, SeedStream, derive_seed};
 use cavenav_policy::{InputBatch, InputLayout, InputRows, ModelConfig, PolicyError, PolicyNet, TrainConfig};
-use cavenav_recorder::{Dataset, DatasetError, EpisodeFrames, EpisodeRecord};
+use cavenav_recorder::Dataset;
 
 use super::progress;
 use crate::report::write_atomic;
@@ -360,64 +360,49 @@ impl Frames {
     /// Appends the frames of one dataset, whose episodes get the keys `key_base + index`.
     fn load_one(&mut self, dataset: &Dataset, key_base: u64, layout: &InputLayout, bar: &indicatif::ProgressBar) -> Result<()> {
         for (i, record) in dataset.episodes().iter().enumerate() {
-            self.append_episode(dataset, record, dataset.load_episode(i), key_base, layout, bar)?;
-        }
-        Ok(())
-    }
-
-    /// Appends one episode's frames, or skips it with a warning when its chunk could not be
-    /// read or holds a bad value.
-    fn append_episode(
-        &mut self,
-        dataset: &Dataset,
-        record: &EpisodeRecord,
-        episode: Result<EpisodeFrames, DatasetError>,
-        key_base: u64,
-        layout: &InputLayout,
-        bar: &indicatif::ProgressBar,
-    ) -> Result<()> {
-        let episode = match episode {
-            Ok(episode) => episode,
-            Err(e) => {
-                bar.inc(record.length);
-                self.skipped += 1;
-                bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
-                return Ok(());
-            }
-        };
-        bar.inc(episode.len() as u64);
-        let first = self.len();
-        let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
-        let mut previous = (i64::MIN, Action::default());
-        for t in 0..episode.len() {
-            let frame_index = episode.frame_index()[t];
-            values.clear();
-            values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
-            let problem = if values.len() != layout.specs().len() {
-                Some("a feature of the model is missing".to_string())
-            } else {
-                non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
+            let episode = match dataset.load_episode(i) {
+                Ok(episode) => episode,
+                Err(e) => {
+                    bar.inc(record.length);
+                    self.skipped += 1;
+                    bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
+                    continue;
+                }
             };
-            if let Some(problem) = problem {
-                self.truncate(first);
-                self.skipped += 1;
-                let chunk = dataset.dir().join(&record.chunk);
-                bar.suspend(|| {
-                    eprintln!(
-                        "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
-                        record.episode_index,
-                        chunk.display(),
-                    );
-                });
-                break;
+            bar.inc(episode.len() as u64);
+            let first = self.len();
+            let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
+            let mut previous = (i64::MIN, Action::default());
+            for t in 0..episode.len() {
+                let frame_index = episode.frame_index()[t];
+                values.clear();
+                values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
+                let problem = if values.len() != layout.specs().len() {
+                    Some("a feature of the model is missing".to_string())
+                } else {
+                    non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
+                };
+                if let Some(problem) = problem {
+                    self.truncate(first);
+                    self.skipped += 1;
+                    let chunk = dataset.dir().join(&record.chunk);
+                    bar.suspend(|| {
+                        eprintln!(
+                            "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
+                            record.episode_index,
+                            chunk.display(),
+                        );
+                    });
+                    break;
+                }
+                // The action applied at the previous frame: the reset value at an episode's start.
+                let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
+                layout.push(&mut self.rows, &values, before)?;
+                previous = (frame_index, episode.actions()[t]);
+                let target = episode.target(t).context("a frame without a label")?;
+                self.labels.push(target.label());
+                self.episode_of.push(key_base + record.episode_index);
             }
-            // The action applied at the previous frame: the reset value at an episode's start.
-            let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
-            layout.push(&mut self.rows, &values, before)?;
-            previous = (frame_index, episode.actions()[t]);
-            let target = episode.target(t).context("a frame without a label")?;
-            self.labels.push(target.label());
-            self.episode_of.push(key_base + record.episode_index);
         }
         Ok(())
     }
@@ -561,7 +546,8 @@ struct Trainer<'a> {
 }
 
 impl Trainer<'_> {
-    /// One pass over the shuffled training set (its first `--epoch-samples`), then validation, checkpoint, metrics and plot.
+    /// One pass over the shuffled training set (its first `--epoch-samples`), then validation,
+    /// checkpoint, metrics and plot.
     fn epoch(&mut self, net: &mut PolicyNet, epoch: usize) -> Result<()> {
         let args = self.args;
         let mut order = self.split.train.clone();
