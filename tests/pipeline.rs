@@ -94,3 +94,28 @@ fn bad_pipeline_flags_are_refused_before_any_work() {
     let run = pipeline(&file, &model, &[]);
     assert!(String::from_utf8_lossy(&run.stderr).contains("is a file"));
 }
+
+#[test]
+fn a_dagger_round_trains_as_a_fresh_train_run_would() {
+    // The pipeline keeps the frames in memory between trainings and reads only the episodes each
+    // round appended; `cavenav train` in a new process reads everything again.
+    let dir = tempfile::tempdir().unwrap();
+    let model = tiny_model(dir.path());
+    let out = dir.path().join("run");
+    let run = cavenav(&[
+        "pipeline", "--out", out.to_str().unwrap(), "--model-config", model.to_str().unwrap(),
+        "--demos", "test1=2", "--rollouts", "test1=1", "--dagger-rounds", "2", "--epochs", "1",
+        "--suites", "test1", "--episodes", "1", "--envs", "2",
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let path = |name: &str| out.join(name).to_str().unwrap().to_string();
+    let fresh = path("fresh-round2.safetensors");
+    let (demos, dagger, init) = (path("data/demos"), path("data/dagger"), path("dagger-round1.safetensors"));
+    let train = cavenav(&[
+        "train", "--data", &demos, "--data", &dagger, "--init", &init, "--epochs", "1", "--batch", "32",
+        "--lr", "0.02", "--seed", "2", "--val", "0.05", "--out", &fresh,
+    ]);
+    assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
+    let (a, b) = (std::fs::read(path("dagger-round2.safetensors")).unwrap(), std::fs::read(&fresh).unwrap());
+    assert!(a == b, "round 2 of the pipeline and a fresh `train` on the same data differ");
+}

@@ -27,6 +27,7 @@ use std::time::Instant;
 
 use super::collect::{CollectArgs, DEFAULT_COLLECT_SEED, DemoDriver};
 use super::eval::{EvalArgs, evaluate};
+use super::frames::FrameCache;
 use super::train::{LrSchedule, TrainArgs};
 use super::DriverArg;
 use crate::report::{EvalReport, SuiteReport, comparison_markdown, write_atomic};
@@ -206,7 +207,10 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     }
 
     header(format!("behaviour cloning: `{}`, {} epochs", args.model_config, args.epochs));
-    super::train::run(TrainArgs {
+    // The frames stay in memory from one training to the next: each round reads only the
+    // episodes its rollouts appended.
+    let mut frames = FrameCache::default();
+    super::train::run_cached(TrainArgs {
         data: vec![layout.demos.clone()],
         model_config: Some(args.model_config.clone()),
         init: None,
@@ -219,7 +223,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         seed: args.seed,
         val: 0.05,
         out: layout.bc.clone(),
-    })?;
+    }, &mut frames)?;
 
     let mut current = layout.bc.clone();
     for round in 1..=args.dagger_rounds {
@@ -232,7 +236,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
             super::collect::run(collect_args(&args, suite, *episodes, DemoDriver::Policy, Some(&current), seed, &layout.dagger_data))?;
         }
         let next = layout.round(round);
-        super::train::run(TrainArgs {
+        super::train::run_cached(TrainArgs {
             data: vec![layout.demos.clone(), layout.dagger_data.clone()],
             model_config: None,
             init: Some(current.clone()),
@@ -245,9 +249,10 @@ pub fn run(args: PipelineArgs) -> Result<()> {
             seed: args.seed + u64::from(round),
             val: 0.05,
             out: next.clone(),
-        })?;
+        }, &mut frames)?;
         current = next;
     }
+    drop(frames);
     if selecting {
         header(format!(
             "DAgger: every round's network on {} validation episodes per rollout suite (seed {VALIDATION_SEED})",

@@ -22,16 +22,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use cavenav_core::{Action, FeatureSpec, FeatureValue, SeedStream, derive_seed};
-use cavenav_policy::{InputBatch, InputLayout, InputRows, ModelConfig, PolicyError, PolicyNet, TrainConfig};
+use cavenav_core::{Action, FeatureSpec, SeedStream, derive_seed};
+use cavenav_policy::{InputBatch, InputRows, ModelConfig, PolicyError, PolicyNet, TrainConfig};
 use cavenav_recorder::Dataset;
 
+use super::frames::{FrameCache, Frames};
 use super::progress;
 use crate::report::write_atomic;
 
-/// Bits of a frame's episode key that hold the episode's index in its dataset (the dataset's
-/// position among `--data` takes the bits above).
-const EPISODE_KEY_BITS: u32 = 40;
 /// Samples per forward pass when measuring the validation set.
 const EVAL_BATCH: usize = 64;
 /// Points per epoch of the per-step curve in the plot (steps are averaged in windows).
@@ -118,6 +116,12 @@ impl LrSchedule {
 
 /// Runs `cavenav train`.
 pub fn run(args: TrainArgs) -> Result<()> {
+    run_cached(args, &mut FrameCache::default())
+}
+
+/// [`run`], reading the data through `cache`: a run on the data of the previous one, grown by
+/// appended episodes, reads only those (the pipeline's DAgger rounds).
+pub fn run_cached(args: TrainArgs, cache: &mut FrameCache) -> Result<()> {
     ensure!(args.epochs >= 1, "--epochs must be at least 1");
     ensure!(args.batch >= 1, "--batch must be at least 1");
     ensure!(args.epoch_samples != Some(0), "--epoch-samples must be at least 1");
@@ -182,8 +186,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
             net
         }
     };
-    let frames = Frames::load(&datasets, net.inputs())?;
-    let split = Split::by_episode(&frames, args.val, args.seed);
+    let frames = cache.load(&datasets, net.inputs())?;
+    let split = Split::by_episode(frames, args.val, args.seed);
     ensure!(!split.train.is_empty(), "no training frames in {}", data_list(&args.data));
     eprintln!(
         "{}: {} episodes, {} frames ({} training frames, {} validation frames in {} episodes); model `{}`, {} parameters",
@@ -199,7 +203,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
 
     let mut trainer = Trainer {
         args: &args,
-        frames: &frames,
+        frames,
         split: &split,
         outputs: &outputs,
         history: Vec::new(),
@@ -316,140 +320,6 @@ fn check_dataset_fits(dataset: &Dataset, config: &ModelConfig) -> Result<(ModelC
     config
         .resolve(&dataset.info().observations)
         .with_context(|| format!("model config `{}` cannot read dataset {}", config.name, dataset.dir().display()))
-}
-
-/// Every readable frame of a dataset, in dataset order, as the network's inputs (see
-/// [`InputLayout`]: u8 images as recorded, vector features divided by their normalisers, then
-/// the previous applied action one-hot when the network reads it), labels, and the episode of
-/// each frame.
-struct Frames {
-    rows: InputRows,
-    labels: Vec<u8>,
-    episode_of: Vec<u64>,
-    /// Episodes whose chunk could not be read or held a non-finite value.
-    skipped: usize,
-}
-
-impl Frames {
-    /// Reads every episode. An episode whose chunk cannot be read (missing, truncated,
-    /// inconsistent) or holds a non-finite value is skipped with a warning naming the file; no
-    /// usable frame at all is an error.
-    fn load(datasets: &[Dataset], layout: &InputLayout) -> Result<Self> {
-        let mut frames = Self { rows: InputRows::new(layout), labels: Vec::new(), episode_of: Vec::new(), skipped: 0 };
-        frames.reserve(datasets)?;
-        let total: u64 = datasets.iter().map(Dataset::total_frames).sum();
-        let bar = progress(total, "loading");
-        for (d, dataset) in datasets.iter().enumerate() {
-            // Episode keys are unique across datasets: the dataset's position in the high bits.
-            frames.load_one(dataset, (d as u64) << EPISODE_KEY_BITS, layout, &bar)?;
-        }
-        bar.finish_and_clear();
-        let episodes: usize = datasets.iter().map(Dataset::len).sum();
-        ensure!(
-            !frames.labels.is_empty(),
-            "{} has no readable frame ({} episodes skipped)",
-            datasets.iter().map(|d| d.dir().display().to_string()).collect::<Vec<_>>().join(", "),
-            frames.skipped
-        );
-        if frames.skipped > 0 {
-            eprintln!("warning: {} of {episodes} episodes skipped (unreadable chunks)", frames.skipped);
-        }
-        Ok(frames)
-    }
-
-    /// Appends the frames of one dataset, whose episodes get the keys `key_base + index`.
-    fn load_one(&mut self, dataset: &Dataset, key_base: u64, layout: &InputLayout, bar: &indicatif::ProgressBar) -> Result<()> {
-        for (i, record) in dataset.episodes().iter().enumerate() {
-            let episode = match dataset.load_episode(i) {
-                Ok(episode) => episode,
-                Err(e) => {
-                    bar.inc(record.length);
-                    self.skipped += 1;
-                    bar.suspend(|| eprintln!("warning: skipping an episode: {e}"));
-                    continue;
-                }
-            };
-            bar.inc(episode.len() as u64);
-            let first = self.len();
-            let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
-            let mut previous = (i64::MIN, Action::default());
-            for t in 0..episode.len() {
-                let frame_index = episode.frame_index()[t];
-                values.clear();
-                values.extend(layout.specs().iter().filter_map(|spec| episode.value(&spec.name, t)));
-                let problem = if values.len() != layout.specs().len() {
-                    Some("a feature of the model is missing".to_string())
-                } else {
-                    non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
-                };
-                if let Some(problem) = problem {
-                    self.truncate(first);
-                    self.skipped += 1;
-                    let chunk = dataset.dir().join(&record.chunk);
-                    bar.suspend(|| {
-                        eprintln!(
-                            "warning: skipping episode {} ({}): frame {frame_index} has {problem}",
-                            record.episode_index,
-                            chunk.display(),
-                        );
-                    });
-                    break;
-                }
-                // The action applied at the previous frame: the reset value at an episode's start.
-                let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
-                layout.push(&mut self.rows, &values, before)?;
-                previous = (frame_index, episode.actions()[t]);
-                let target = episode.target(t).context("a frame without a label")?;
-                self.labels.push(target.label());
-                self.episode_of.push(key_base + record.episode_index);
-            }
-        }
-        Ok(())
-    }
-
-    /// Reserves room for every frame the index counts, or says how much memory that takes.
-    fn reserve(&mut self, datasets: &[Dataset]) -> Result<()> {
-        let total = datasets.iter().map(Dataset::total_frames).sum::<u64>();
-        let total = usize::try_from(total).unwrap_or(usize::MAX);
-        let bytes = total.saturating_mul(self.rows.sample_bytes() + 9);
-        let reserved = self.rows.try_reserve(total)
-            && self.labels.try_reserve_exact(total).is_ok()
-            && self.episode_of.try_reserve_exact(total).is_ok();
-        ensure!(
-            reserved,
-            "the data have {total} frames: holding them takes {:.1} GB of memory, which is not available",
-            bytes as f64 / 1e9
-        );
-        Ok(())
-    }
-
-    fn len(&self) -> usize {
-        self.labels.len()
-    }
-
-    /// Keeps the first `n` frames.
-    fn truncate(&mut self, n: usize) {
-        self.rows.truncate(n);
-        self.labels.truncate(n);
-        self.episode_of.truncate(n);
-    }
-
-    /// The episodes that have frames, ascending.
-    fn episodes(&self) -> Vec<u64> {
-        let mut episodes = self.episode_of.clone();
-        episodes.dedup();
-        episodes.sort_unstable();
-        episodes.dedup();
-        episodes
-    }
-}
-
-/// The first non-finite float among `values` (of the features `specs`): name, index, value.
-fn non_finite<'a>(specs: &'a [FeatureSpec], values: &[FeatureValue<'_>]) -> Option<(&'a str, usize, f32)> {
-    specs.iter().zip(values).find_map(|(spec, value)| match value {
-        FeatureValue::F32(v) => v.iter().position(|x| !x.is_finite()).map(|k| (spec.name.as_str(), k, v[k])),
-        FeatureValue::U8(_) => None,
-    })
 }
 
 /// Frame indices of the training and validation sets.
@@ -784,7 +654,8 @@ fn plot_losses(path: &Path, curve: &[(f64, f64)], history: &[EpochMetrics]) -> R
 mod tests {
     use super::*;
 
-    use cavenav_core::{Dtype, FeatureKind};
+    use cavenav_core::{Dtype, FeatureKind, FeatureValue};
+    use cavenav_policy::InputLayout;
     use cavenav_policy::ImageData;
 
     /// A 1 x 1 x 2 image and a 1-value vector per frame: image `[t, episode]`, vector `t`.

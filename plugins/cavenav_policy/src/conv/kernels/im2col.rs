@@ -35,6 +35,28 @@ fn patch_runs(g: &ConvGeometry, oy: usize, ox: usize, mut f: impl FnMut(usize, O
     }
 }
 
+/// `dst.copy_from_slice(src)` for one run of a patch (a kernel row, `kernel * in_c` floats, or
+/// one pixel). With the length known at compile time, as it is here for the built-in models'
+/// runs, the copy is a few vector moves; through libc's `memcpy` (a call per 12 or 32 floats)
+/// it cost as much as the rest of im2col together.
+#[inline(always)]
+fn copy_run(dst: &mut [f32], src: &[f32]) {
+    #[inline(always)]
+    fn fixed<const N: usize>(dst: &mut [f32], src: &[f32]) {
+        dst[..N].copy_from_slice(&src[..N]);
+    }
+    match dst.len() {
+        3 => fixed::<3>(dst, src),
+        8 => fixed::<8>(dst, src),
+        12 => fixed::<12>(dst, src),
+        16 => fixed::<16>(dst, src),
+        24 => fixed::<24>(dst, src),
+        32 => fixed::<32>(dst, src),
+        64 => fixed::<64>(dst, src),
+        _ => dst.copy_from_slice(src),
+    }
+}
+
 /// Writes the patches of output rows `oy0..oy0 + rows` of one sample `x` (HWC) into `col`
 /// (`[rows * out_w, patch_len]`, row-major). Padding reads as zero.
 fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32]) {
@@ -45,7 +67,7 @@ fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32])
             patch_runs(g, oy0 + r, ox, |at, src, len| {
                 let seg = &mut dst[at..at + len];
                 match src {
-                    Some(i) => seg.copy_from_slice(&x[i..i + len]),
+                    Some(i) => copy_run(seg, &x[i..i + len]),
                     None => seg.fill(0.0),
                 }
             });
