@@ -2,6 +2,8 @@
 //! pass and the weight gradient, and patch gradients scattered back (col2im) for the input
 //! gradient.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use super::{BandJob, add_into, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
@@ -59,36 +61,129 @@ fn copy_run(dst: &mut [f32], src: &[f32]) {
 
 /// Writes the patches of output rows `oy0..oy0 + rows` of one sample `x` (HWC) into `col`
 /// (`[rows * out_w, patch_len]`, row-major). Padding reads as zero.
+///
+/// Where a kernel row is `kernel * in_c` = 12 or 32 floats (the built-in models' two layers),
+/// the pixels whose window lies inside the image horizontally are copied kernel row by kernel
+/// row with fixed-size copies (2.8x faster for the first layer than pixel by pixel); the edge
+/// pixels, and other shapes, go pixel by pixel.
 fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32]) {
-    let patch = g.patch_len();
-    for r in 0..rows {
-        for ox in 0..g.out_w {
-            let dst = &mut col[(r * g.out_w + ox) * patch..][..patch];
-            patch_runs(g, oy0 + r, ox, |at, src, len| {
-                let seg = &mut dst[at..at + len];
-                match src {
-                    Some(i) => copy_run(seg, &x[i..i + len]),
-                    None => seg.fill(0.0),
-                }
-            });
+    match g.kernel * g.in_c {
+        12 => im2col_rows::<12>(g, x, oy0, rows, col),
+        32 => im2col_rows::<32>(g, x, oy0, rows, col),
+        _ => {
+            let patch = g.patch_len();
+            for (p, dst) in col[..rows * g.out_w * patch].chunks_exact_mut(patch).enumerate() {
+                im2col_pixel(g, x, oy0 + p / g.out_w, p % g.out_w, dst);
+            }
         }
     }
 }
 
-/// Adds the patch rows of one sample's `col` (`[out_h * out_w, patch_len]`) back onto the
-/// input pixels they were read from (the adjoint of [`im2col`]); padding taps are dropped.
-fn col2im(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
-    let patch = g.patch_len();
-    for oy in 0..g.out_h {
-        for ox in 0..g.out_w {
-            let src = &col[(oy * g.out_w + ox) * patch..][..patch];
-            patch_runs(g, oy, ox, |at, dst, len| {
-                if let Some(i) = dst {
-                    add_into(&mut dx[i..i + len], &src[at..at + len]);
+/// The output columns whose window lies inside the image horizontally (`ox * stride >=
+/// pad_left` and `ox * stride + kernel <= in_w + pad_left`); possibly empty.
+fn inner_columns(g: &ConvGeometry) -> Range<usize> {
+    let lo = g.pad_left.div_ceil(g.stride).min(g.out_w);
+    let last = (g.in_w + g.pad_left).checked_sub(g.kernel).map(|room| room / g.stride);
+    lo..last.map_or(0, |last| (last + 1).min(g.out_w)).max(lo)
+}
+
+/// [`im2col`] for kernel rows of `KC` floats: per output row, the edge pixels one by one and
+/// the inner ones one kernel row at a time.
+fn im2col_rows<const KC: usize>(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32]) {
+    let (s, c, patch) = (g.stride, g.in_c, g.patch_len());
+    let inner = inner_columns(g);
+    for r in 0..rows {
+        let oy = oy0 + r;
+        let row_col = &mut col[r * g.out_w * patch..][..g.out_w * patch];
+        for ox in (0..inner.start).chain(inner.end..g.out_w) {
+            im2col_pixel(g, x, oy, ox, &mut row_col[ox * patch..][..patch]);
+        }
+        for ky in (0..g.kernel).filter(|_| !inner.is_empty()) {
+            let dsts = row_col[inner.start * patch..inner.end * patch]
+                .chunks_exact_mut(patch)
+                .map(|p| &mut p[ky * KC..][..KC]);
+            match input_row(g, oy, ky, &inner) {
+                Some(start) => {
+                    for (i, d) in dsts.enumerate() {
+                        d.copy_from_slice(&x[start + i * s * c..][..KC]);
+                    }
                 }
-            });
+                None => dsts.for_each(|d| d.fill(0.0)),
+            }
         }
     }
+}
+
+/// Where kernel row `ky` of output pixel `(oy, inner.start)` starts in the sample's input, or
+/// `None` when that input row is padding.
+fn input_row(g: &ConvGeometry, oy: usize, ky: usize, inner: &Range<usize>) -> Option<usize> {
+    let iy = (oy * g.stride + ky).checked_sub(g.pad_top).filter(|&iy| iy < g.in_h)?;
+    Some((iy * g.in_w + inner.start * g.stride - g.pad_left) * g.in_c)
+}
+
+/// The patch of output pixel `(oy, ox)` into `dst` (`patch_len` floats).
+#[inline]
+fn im2col_pixel(g: &ConvGeometry, x: &[f32], oy: usize, ox: usize, dst: &mut [f32]) {
+    patch_runs(g, oy, ox, |at, src, len| {
+        let seg = &mut dst[at..at + len];
+        match src {
+            Some(i) => copy_run(seg, &x[i..i + len]),
+            None => seg.fill(0.0),
+        }
+    });
+}
+
+/// Adds the patch rows of one sample's `col` (`[out_h * out_w, patch_len]`) back onto the
+/// input pixels they were read from (the adjoint of [`im2col`]); padding taps are dropped.
+/// Every input pixel receives its terms in the same order (output pixels in raster order)
+/// on the kernel-row path as pixel by pixel, so the sums are the same to the bit.
+fn col2im(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
+    match g.kernel * g.in_c {
+        12 => col2im_rows::<12>(g, col, dx),
+        32 => col2im_rows::<32>(g, col, dx),
+        _ => {
+            for (p, src) in col[..g.out_h * g.out_w * g.patch_len()].chunks_exact(g.patch_len()).enumerate() {
+                col2im_pixel(g, src, p / g.out_w, p % g.out_w, dx);
+            }
+        }
+    }
+}
+
+/// [`col2im`] for kernel rows of `KC` floats, as [`im2col_rows`]: per output row, the left
+/// edge pixels, the inner ones a kernel row at a time, then the right edge pixels.
+fn col2im_rows<const KC: usize>(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
+    let (s, c, patch) = (g.stride, g.in_c, g.patch_len());
+    let inner = inner_columns(g);
+    for oy in 0..g.out_h {
+        let row_col = &col[oy * g.out_w * patch..][..g.out_w * patch];
+        for ox in 0..inner.start {
+            col2im_pixel(g, &row_col[ox * patch..][..patch], oy, ox, dx);
+        }
+        for ky in (0..g.kernel).filter(|_| !inner.is_empty()) {
+            let Some(start) = input_row(g, oy, ky, &inner) else { continue };
+            let srcs = row_col[inner.start * patch..inner.end * patch].chunks_exact(patch);
+            for (i, src) in srcs.enumerate() {
+                let dst: &mut [f32; KC] = (&mut dx[start + i * s * c..][..KC]).try_into().expect("KC floats");
+                let src: &[f32; KC] = src[ky * KC..][..KC].try_into().expect("KC floats");
+                for (d, v) in dst.iter_mut().zip(src) {
+                    *d += v;
+                }
+            }
+        }
+        for ox in inner.end..g.out_w {
+            col2im_pixel(g, &row_col[ox * patch..][..patch], oy, ox, dx);
+        }
+    }
+}
+
+/// Adds the patch `src` of output pixel `(oy, ox)` onto the input pixels it was read from.
+#[inline]
+fn col2im_pixel(g: &ConvGeometry, src: &[f32], oy: usize, ox: usize, dx: &mut [f32]) {
+    patch_runs(g, oy, ox, |at, dst, len| {
+        if let Some(i) = dst {
+            add_into(&mut dx[i..i + len], &src[at..at + len]);
+        }
+    });
 }
 
 /// Forward pass (see [`super::forward`]).
@@ -203,4 +298,54 @@ pub(crate) fn backward_input(g: &ConvGeometry, w: &[f32], dpre: &[f32], dx: &mut
                 col2im(g, dcol, dx_b);
             });
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conv::{Activation, Conv2dSpec, Padding};
+
+    #[test]
+    fn kernel_row_paths_match_pixel_by_pixel() {
+        // Kernel rows of 12 and 32 floats (the fast path) over strides, paddings and sizes that
+        // put the image's edges, and windows wider than the image, in every position.
+        let mut checked = 0;
+        for (kernel, in_c) in [(4, 3), (3, 4), (2, 6), (4, 8), (2, 16)] {
+            for stride in [2, 3] {
+                for padding in [Padding::Same, Padding::Valid] {
+                    for (in_h, in_w) in [(1, 1), (2, 5), (5, 2), (7, 6), (9, 11), (16, 16)] {
+                        let spec = Conv2dSpec { kernel, stride, padding, activation: Activation::Identity, input_grad: true };
+                        let Ok(g) = ConvGeometry::new(1, (in_h, in_w, in_c), 1, &spec) else { continue };
+                        let x: Vec<f32> = (0..g.in_sample_len()).map(|i| i as f32 + 1.0).collect();
+                        let patch = g.patch_len();
+                        for (oy0, rows) in [(0, g.out_h), (g.out_h / 2, g.out_h - g.out_h / 2)] {
+                            let mut fast = vec![f32::NAN; rows * g.out_w * patch];
+                            im2col(&g, &x, oy0, rows, &mut fast);
+                            let mut slow = vec![f32::NAN; fast.len()];
+                            for (p, dst) in slow.chunks_exact_mut(patch).enumerate() {
+                                im2col_pixel(&g, &x, oy0 + p / g.out_w, p % g.out_w, dst);
+                            }
+                            assert!(
+                                fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits()),
+                                "k {kernel}, c {in_c}, s {stride}, {padding:?}, {in_h}x{in_w}, rows {oy0}+{rows}"
+                            );
+                            checked += 1;
+                        }
+                        // The adjoint: terms that round differently in another order.
+                        let col: Vec<f32> = (0..g.out_h * g.out_w * patch).map(|i| (i as f32 * 0.37).sin()).collect();
+                        let (mut fast, mut slow) = (vec![1.0f32; x.len()], vec![1.0f32; x.len()]);
+                        col2im(&g, &col, &mut fast);
+                        for (p, src) in col.chunks_exact(patch).enumerate() {
+                            col2im_pixel(&g, src, p / g.out_w, p % g.out_w, &mut slow);
+                        }
+                        assert!(
+                            fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "col2im: k {kernel}, c {in_c}, s {stride}, {padding:?}, {in_h}x{in_w}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(checked > 80, "only {checked} geometries checked");
+    }
 }
