@@ -70,12 +70,15 @@ fn im2col(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32])
     match g.kernel * g.in_c {
         12 => im2col_rows::<12>(g, x, oy0, rows, col),
         32 => im2col_rows::<32>(g, x, oy0, rows, col),
-        _ => {
-            let patch = g.patch_len();
-            for (p, dst) in col[..rows * g.out_w * patch].chunks_exact_mut(patch).enumerate() {
-                im2col_pixel(g, x, oy0 + p / g.out_w, p % g.out_w, dst);
-            }
-        }
+        _ => im2col_pixels(g, x, oy0, rows, col),
+    }
+}
+
+/// [`im2col`] pixel by pixel, for any shape.
+fn im2col_pixels(g: &ConvGeometry, x: &[f32], oy0: usize, rows: usize, col: &mut [f32]) {
+    let patch = g.patch_len();
+    for (p, dst) in col[..rows * g.out_w * patch].chunks_exact_mut(patch).enumerate() {
+        im2col_pixel(g, x, oy0 + p / g.out_w, p % g.out_w, dst);
     }
 }
 
@@ -98,7 +101,7 @@ fn im2col_rows<const KC: usize>(g: &ConvGeometry, x: &[f32], oy0: usize, rows: u
         for ox in (0..inner.start).chain(inner.end..g.out_w) {
             im2col_pixel(g, x, oy, ox, &mut row_col[ox * patch..][..patch]);
         }
-        for ky in (0..g.kernel).filter(|_| !inner.is_empty()) {
+        for ky in 0..g.kernel {
             let dsts = row_col[inner.start * patch..inner.end * patch]
                 .chunks_exact_mut(patch)
                 .map(|p| &mut p[ky * KC..][..KC]);
@@ -115,8 +118,11 @@ fn im2col_rows<const KC: usize>(g: &ConvGeometry, x: &[f32], oy0: usize, rows: u
 }
 
 /// Where kernel row `ky` of output pixel `(oy, inner.start)` starts in the sample's input, or
-/// `None` when that input row is padding.
+/// `None` when that input row is padding or there is no inner pixel.
 fn input_row(g: &ConvGeometry, oy: usize, ky: usize, inner: &Range<usize>) -> Option<usize> {
+    if inner.is_empty() {
+        return None;
+    }
     let iy = (oy * g.stride + ky).checked_sub(g.pad_top).filter(|&iy| iy < g.in_h)?;
     Some((iy * g.in_w + inner.start * g.stride - g.pad_left) * g.in_c)
 }
@@ -141,11 +147,15 @@ fn col2im(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
     match g.kernel * g.in_c {
         12 => col2im_rows::<12>(g, col, dx),
         32 => col2im_rows::<32>(g, col, dx),
-        _ => {
-            for (p, src) in col[..g.out_h * g.out_w * g.patch_len()].chunks_exact(g.patch_len()).enumerate() {
-                col2im_pixel(g, src, p / g.out_w, p % g.out_w, dx);
-            }
-        }
+        _ => col2im_pixels(g, col, dx),
+    }
+}
+
+/// [`col2im`] pixel by pixel, for any shape.
+fn col2im_pixels(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
+    let patch = g.patch_len();
+    for (p, src) in col[..g.out_h * g.out_w * patch].chunks_exact(patch).enumerate() {
+        col2im_pixel(g, src, p / g.out_w, p % g.out_w, dx);
     }
 }
 
@@ -159,15 +169,11 @@ fn col2im_rows<const KC: usize>(g: &ConvGeometry, col: &[f32], dx: &mut [f32]) {
         for ox in 0..inner.start {
             col2im_pixel(g, &row_col[ox * patch..][..patch], oy, ox, dx);
         }
-        for ky in (0..g.kernel).filter(|_| !inner.is_empty()) {
+        for ky in 0..g.kernel {
             let Some(start) = input_row(g, oy, ky, &inner) else { continue };
             let srcs = row_col[inner.start * patch..inner.end * patch].chunks_exact(patch);
             for (i, src) in srcs.enumerate() {
-                let dst: &mut [f32; KC] = (&mut dx[start + i * s * c..][..KC]).try_into().expect("KC floats");
-                let src: &[f32; KC] = src[ky * KC..][..KC].try_into().expect("KC floats");
-                for (d, v) in dst.iter_mut().zip(src) {
-                    *d += v;
-                }
+                add_into(&mut dx[start + i * s * c..][..KC], &src[ky * KC..][..KC]);
             }
         }
         for ox in inner.end..g.out_w {
@@ -322,9 +328,7 @@ mod tests {
                             let mut fast = vec![f32::NAN; rows * g.out_w * patch];
                             im2col(&g, &x, oy0, rows, &mut fast);
                             let mut slow = vec![f32::NAN; fast.len()];
-                            for (p, dst) in slow.chunks_exact_mut(patch).enumerate() {
-                                im2col_pixel(&g, &x, oy0 + p / g.out_w, p % g.out_w, dst);
-                            }
+                            im2col_pixels(&g, &x, oy0, rows, &mut slow);
                             assert!(
                                 fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits()),
                                 "k {kernel}, c {in_c}, s {stride}, {padding:?}, {in_h}x{in_w}, rows {oy0}+{rows}"
@@ -335,9 +339,7 @@ mod tests {
                         let col: Vec<f32> = (0..g.out_h * g.out_w * patch).map(|i| (i as f32 * 0.37).sin()).collect();
                         let (mut fast, mut slow) = (vec![1.0f32; x.len()], vec![1.0f32; x.len()]);
                         col2im(&g, &col, &mut fast);
-                        for (p, src) in col.chunks_exact(patch).enumerate() {
-                            col2im_pixel(&g, src, p / g.out_w, p % g.out_w, &mut slow);
-                        }
+                        col2im_pixels(&g, &col, &mut slow);
                         assert!(
                             fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits()),
                             "col2im: k {kernel}, c {in_c}, s {stride}, {padding:?}, {in_h}x{in_w}"
