@@ -1,8 +1,9 @@
 //! A safe, bounds-checked front end to the `gemm` crate's single-precision matrix product.
 //!
 //! `gemm::gemm` takes raw pointers and strides; this module is the only place in the crate that
-//! calls it (and so the only `unsafe` code). Every matrix view is checked against its slice when
-//! it is built, so a product can never read or write out of bounds.
+//! calls it. Every matrix view is checked against its slice when it is built, so a product can
+//! never read or write out of bounds. (The crate's only other `unsafe` code is the call of the
+//! AVX2/FMA convolution kernels in `conv::kernels::direct`, after the CPU check.)
 //!
 //! Products run on the calling thread (`gemm::Parallelism::None`): the callers split the work
 //! into fixed blocks themselves and spread the blocks over rayon, which keeps every sum in an

@@ -6,10 +6,12 @@
 //! Flattening an NHWC activation therefore gives Keras' order, and Keras weights load as they are.
 //!
 //! Forward: patches x kernel as GEMMs over bands of output rows (at stride 1 the patches are
-//! read in place through overlapping matrix views, see `kernels`); ReLU and bias are fused.
-//! Backward: the weight and bias gradients (patches^T x output gradient, summed over bands in
-//! a fixed order) and, when asked, the input gradient (the output gradient correlated with the
-//! flipped kernel). All GEMMs go through the `gemm` crate; bands run in parallel on rayon.
+//! read in place through overlapping matrix views; strided layers with 8 or 16 filters are
+//! summed directly in vector registers on CPUs with AVX2 and FMA, see `kernels`); ReLU and
+//! bias are fused. Backward: the weight and bias gradients (patches^T x output gradient,
+//! summed over bands in a fixed order) and, when asked, the input gradient (the output
+//! gradient correlated with the flipped kernel). The GEMMs go through the `gemm` crate; bands
+//! run in parallel on rayon.
 
 mod geometry;
 mod kernels;

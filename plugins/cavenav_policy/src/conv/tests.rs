@@ -199,6 +199,19 @@ fn cases() -> Vec<Case> {
             filters: 2,
             spec: spec(2, 1, Valid, Identity),
         },
+        // Strided with 8 and 16 filters: the direct kernels, on CPUs with AVX2 and FMA.
+        Case {
+            batch: 2,
+            input: (6, 7, 3),
+            filters: 8,
+            spec: spec(4, 2, Same, Relu),
+        },
+        Case {
+            batch: 1,
+            input: (7, 6, 2),
+            filters: 16,
+            spec: spec(3, 2, Valid, Identity),
+        },
     ]
 }
 
@@ -290,6 +303,13 @@ fn multi_block_shapes_match_direct_formulas() {
             input: (41, 40, 8),
             filters: 5,
             spec: spec(4, 2, Same, Relu),
+        },
+        // 16 filters at stride 2: the direct kernels, on CPUs with AVX2 and FMA.
+        Case {
+            batch: 2,
+            input: (41, 40, 8),
+            filters: 16,
+            spec: spec(3, 2, Same, Relu),
         },
     ] {
         let g = ConvGeometry::new(c.batch, c.input, c.filters, &c.spec).unwrap();

@@ -5,7 +5,11 @@
 //!   matrix view (row `p` starts `in_c` floats after row `p - 1`), multiplied by one kernel row
 //!   `ky` at a time. Each padded image row then carries `kernel - 1` wrap-around outputs that
 //!   are simply not copied out.
-//! - [`im2col`] for any stride: explicit patch matrices, scattered back (col2im) for the input gradient.
+//! - [`direct`] for strides above 1 with 8 or 16 filters on x86-64 CPUs with AVX2 and FMA
+//!   (the `fast` model): sums taken straight from a zero-padded band of the input, in
+//!   registers, with no patch matrix; the same bits as [`im2col`].
+//! - [`im2col`] for any stride: explicit patch matrices, scattered back (col2im) for the input
+//!   gradient. The input gradient of strided layers always goes this way.
 //!
 //! Layouts: input and output NHWC, weights HWIO (`[ky][kx][ci][co]`, i.e. a
 //! `[k * k * in_c, out_c]` row-major matrix whose rows match a patch `[(ky * k + kx) * in_c + ci]`).
@@ -15,6 +19,7 @@
 //! bias gradients) are taken in block order afterwards, so results are bit-identical whatever
 //! the number of threads.
 
+pub(crate) mod direct;
 pub(crate) mod im2col;
 pub(crate) mod window;
 
@@ -37,6 +42,8 @@ pub(crate) fn forward(
 ) {
     if g.stride == 1 {
         window::forward(g, x, w, b, relu, out, mask);
+    } else if direct::supports(g) {
+        direct::forward(g, x, w, b, relu, out, mask);
     } else {
         im2col::forward(g, x, w, b, relu, out, mask);
     }
@@ -89,11 +96,40 @@ fn finish_pixel(dst: &mut [f32], src: &[f32], bias: &[f32], relu: bool, mask: Op
     }
 }
 
+/// Writes padded input rows `py0..py0 + rows` (padded-row indices: row `py` is input row
+/// `py - pad_top`) of one sample (`[in_h, in_w, in_c]`) into `dst`
+/// (`[rows, wp, in_c]`): `pad_left` zero pixels, the input row, zeros to the padded width.
+pub(crate) fn pad_input_rows(
+    g: &ConvGeometry,
+    x_b: &[f32],
+    py0: usize,
+    rows: usize,
+    wp: usize,
+    dst: &mut [f32],
+) {
+    let c = g.in_c;
+    let row_len = g.in_w * c;
+    for (r, row) in dst.chunks_exact_mut(wp * c).take(rows).enumerate() {
+        let iy = (py0 + r) as isize - g.pad_top as isize;
+        if iy < 0 || iy >= g.in_h as isize {
+            row.fill(0.0);
+            continue;
+        }
+        let (left, rest) = row.split_at_mut(g.pad_left * c);
+        let (mid, right) = rest.split_at_mut(row_len);
+        left.fill(0.0);
+        mid.copy_from_slice(&x_b[iy as usize * row_len..][..row_len]);
+        right.fill(0.0);
+    }
+}
+
 /// Weight and bias gradients `(dw [k, k, in_c, out_c], db [out_c])` from `dpre`, the
 /// gradient of the pre-activation (`[batch, out_h, out_w, out_c]`).
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
     if g.stride == 1 {
         window::backward_params(g, x, dpre)
+    } else if direct::supports(g) {
+        direct::backward_params(g, x, dpre)
     } else {
         im2col::backward_params(g, x, dpre)
     }

@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, finish_pixel, pad_input_rows, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -22,32 +22,6 @@ const TARGET_ROWS: usize = 512;
 /// Output (or input) rows per band for a padded width `width`.
 fn band_rows(width: usize, limit: usize) -> usize {
     TARGET_ROWS.div_ceil(width).clamp(1, limit)
-}
-
-/// Writes padded input rows `py0..py0 + rows` of one sample (`[in_h, in_w, in_c]`) into `dst`
-/// (`[rows, wp, in_c]`): `pad_left` zero pixels, the input row, zeros to the padded width.
-fn pad_input_rows(
-    g: &ConvGeometry,
-    x_b: &[f32],
-    py0: usize,
-    rows: usize,
-    wp: usize,
-    dst: &mut [f32],
-) {
-    let c = g.in_c;
-    let row_len = g.in_w * c;
-    for (r, row) in dst.chunks_exact_mut(wp * c).take(rows).enumerate() {
-        let iy = (py0 + r) as isize - g.pad_top as isize;
-        if iy < 0 || iy >= g.in_h as isize {
-            row.fill(0.0);
-            continue;
-        }
-        let (left, rest) = row.split_at_mut(g.pad_left * c);
-        let (mid, right) = rest.split_at_mut(row_len);
-        left.fill(0.0);
-        mid.copy_from_slice(&x_b[iy as usize * row_len..][..row_len]);
-        right.fill(0.0);
-    }
 }
 
 /// Forward pass (see [`super::forward`]).
