@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_pixel, pad_input_rows, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, finish_band, pad_input_rows, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 
 /// Pixels summed in one chain by the weight gradient: a block's pixels are cut into chains of
@@ -82,17 +82,14 @@ pub(crate) fn forward(
              sample,
              band,
              out,
-             mut mask,
+             mask,
          }| {
             let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
             let nr = out.len() / (ow * oc);
             with_scratch([band_height(g, nr) * band_len, out.len(), 0], |[padded, sums, _]| {
                 pad_band(g, x_b, band * rows, nr, padded);
                 sums_fma(g, padded, w, sums);
-                for (p, (dst, src)) in out.chunks_exact_mut(oc).zip(sums.chunks_exact(oc)).enumerate() {
-                    let px_mask = mask.as_deref_mut().map(|m| &mut m[p * oc..][..oc]);
-                    finish_pixel(dst, src, b, relu, px_mask);
-                }
+                finish_band(out, sums, b, relu, mask);
             });
         },
     );

@@ -6,7 +6,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_pixel, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, finish_band, partials_buffer, reduce_partials, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -211,7 +211,7 @@ pub(crate) fn forward(
              sample,
              band,
              out,
-             mut mask,
+             mask,
          }| {
             let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
             let pixels = out.len() / oc;
@@ -223,16 +223,7 @@ pub(crate) fn forward(
                     MatRef::row_major(col, pixels, patch),
                     weights,
                 );
-                for p in 0..pixels {
-                    let px_mask = mask.as_deref_mut().map(|m| &mut m[p * oc..(p + 1) * oc]);
-                    finish_pixel(
-                        &mut out[p * oc..(p + 1) * oc],
-                        &acc[p * oc..(p + 1) * oc],
-                        b,
-                        relu,
-                        px_mask,
-                    );
-                }
+                finish_band(out, acc, b, relu, mask);
             });
         },
     );

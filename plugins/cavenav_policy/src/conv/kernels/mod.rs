@@ -85,6 +85,16 @@ fn band_jobs<'a>(
     jobs
 }
 
+/// Epilogue of a band whose pre-activation sums `sums` are laid out as `out` (pixel after
+/// pixel): [`finish_pixel`] for each.
+fn finish_band(out: &mut [f32], sums: &[f32], bias: &[f32], relu: bool, mut mask: Option<&mut [bool]>) {
+    let oc = bias.len();
+    for (p, (dst, src)) in out.chunks_exact_mut(oc).zip(sums.chunks_exact(oc)).enumerate() {
+        let px_mask = mask.as_deref_mut().map(|m| &mut m[p * oc..][..oc]);
+        finish_pixel(dst, src, bias, relu, px_mask);
+    }
+}
+
 /// Epilogue of one output pixel: `act(v + bias)`, and its positivity into the mask.
 #[inline]
 fn finish_pixel(dst: &mut [f32], src: &[f32], bias: &[f32], relu: bool, mask: Option<&mut [bool]>) {
