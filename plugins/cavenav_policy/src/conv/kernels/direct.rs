@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_band, pad_input_rows, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, block_gradients, finish_band, pad_input_rows, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 
 /// Pixels summed in one chain by the weight gradient: a block's pixels are cut into chains of
@@ -98,32 +98,13 @@ pub(crate) fn forward(
 /// Weight and bias gradients (see [`super::backward_params`]); `g` must be [`supports`]ed.
 /// Blocks as the im2col path's: `out_rows_per_block` rows of one sample each.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    let rows = g.out_rows_per_block();
-    let blocks = g.out_blocks();
-    let (weights, oc) = (g.weight_len(), g.out_c);
-    let part_len = weights + oc;
     let band_len = padded_width(g) * g.in_c;
-    let mut partials = partials_buffer(g.batch * blocks * part_len);
-    partials
-        .par_chunks_mut(part_len)
-        .enumerate()
-        .for_each(|(job, part)| {
-            let (bi, blk) = (job / blocks, job % blocks);
-            let oy0 = blk * rows;
-            let nr = rows.min(g.out_h - oy0);
-            let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
-            let first = bi * g.out_sample_len() + oy0 * g.out_w * oc;
-            let dy = &dpre[first..][..nr * g.out_w * oc];
-            with_scratch([band_height(g, nr) * band_len, 0, 0], |[padded, _, _]| {
-                pad_band(g, x_b, oy0, nr, padded);
-                let (part_w, part_b) = part.split_at_mut(weights);
-                weight_grad_fma(g, padded, dy, part_w);
-                for px in dy.chunks_exact(oc) {
-                    add_into(part_b, px);
-                }
-            });
+    block_gradients(g, x, dpre, g.weight_len(), |x_b, oy0, rows, dy, part_w| {
+        with_scratch([band_height(g, rows) * band_len, 0, 0], |[padded, _, _]| {
+            pad_band(g, x_b, oy0, rows, padded);
+            weight_grad_fma(g, padded, dy, part_w);
         });
-    reduce_partials(partials, weights, oc)
+    })
 }
 
 /// Calls the AVX2/FMA forward kernel for `g`'s filter count.

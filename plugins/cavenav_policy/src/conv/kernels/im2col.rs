@@ -6,7 +6,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_band, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, add_into, band_jobs, block_gradients, finish_band, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -234,37 +234,19 @@ pub(crate) fn forward(
 /// destination's contiguous axis, which is then the long one (48 or 128 taps), not the 8 or 16
 /// filters. They are transposed back once after the fixed-order sum.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    let rows = g.out_rows_per_block();
-    let blocks = g.out_blocks();
     let (patch, oc) = (g.patch_len(), g.out_c);
-    let part_len = patch * oc + oc;
-    let mut partials = partials_buffer(g.batch * blocks * part_len);
-    partials
-        .par_chunks_mut(part_len)
-        .enumerate()
-        .for_each(|(job, part)| {
-            let (bi, blk) = (job / blocks, job % blocks);
-            let oy0 = blk * rows;
-            let n_rows = rows.min(g.out_h - oy0);
-            let pixels = n_rows * g.out_w;
-            let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
-            let first = bi * g.out_sample_len() + oy0 * g.out_w * oc;
-            let grad = &dpre[first..][..pixels * oc];
-            with_scratch([pixels * patch, 0, 0], |[col, _, _]| {
-                im2col(g, x_b, oy0, n_rows, col);
-                let (part_wt, part_b) = part.split_at_mut(patch * oc);
-                sgemm(
-                    MatMut::row_major(part_wt, oc, patch),
-                    false,
-                    MatRef::row_major(grad, pixels, oc).t(),
-                    MatRef::row_major(col, pixels, patch),
-                );
-                for px in grad.chunks_exact(oc) {
-                    add_into(part_b, px);
-                }
-            });
+    let (dw_t, db) = block_gradients(g, x, dpre, patch * oc, |x_b, oy0, rows, grad, part_wt| {
+        let pixels = rows * g.out_w;
+        with_scratch([pixels * patch, 0, 0], |[col, _, _]| {
+            im2col(g, x_b, oy0, rows, col);
+            sgemm(
+                MatMut::row_major(part_wt, oc, patch),
+                false,
+                MatRef::row_major(grad, pixels, oc).t(),
+                MatRef::row_major(col, pixels, patch),
+            );
         });
-    let (dw_t, db) = reduce_partials(partials, patch * oc, oc);
+    });
     let mut dw = vec![0.0f32; patch * oc];
     for (co, row) in dw_t.chunks_exact(patch).enumerate() {
         for (p, &v) in row.iter().enumerate() {

@@ -189,6 +189,42 @@ fn with_scratch<R>(lens: [usize; 3], f: impl FnOnce([&mut [f32]; 3]) -> R) -> R 
     })
 }
 
+/// Weight and bias gradients summed over blocks of `out_rows_per_block` output rows of one
+/// sample each (the strided paths' blocks): `block(x_b, oy0, rows, dy, part_w)` writes the
+/// weight gradient of output rows `oy0..oy0 + rows` of sample `x_b`, whose pre-activation
+/// gradient is `dy`, into `part_w` (`weights` floats); the bias gradient is added here. The
+/// blocks run in parallel and are summed in block order: `(dw, db)`.
+fn block_gradients(
+    g: &ConvGeometry,
+    x: &[f32],
+    dpre: &[f32],
+    weights: usize,
+    block: impl Fn(&[f32], usize, usize, &[f32], &mut [f32]) + Sync,
+) -> (Vec<f32>, Vec<f32>) {
+    let rows = g.out_rows_per_block();
+    let blocks = g.out_blocks();
+    let oc = g.out_c;
+    let part_len = weights + oc;
+    let mut partials = partials_buffer(g.batch * blocks * part_len);
+    partials
+        .par_chunks_mut(part_len)
+        .enumerate()
+        .for_each(|(job, part)| {
+            let (bi, blk) = (job / blocks, job % blocks);
+            let oy0 = blk * rows;
+            let nr = rows.min(g.out_h - oy0);
+            let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
+            let first = bi * g.out_sample_len() + oy0 * g.out_w * oc;
+            let dy = &dpre[first..][..nr * g.out_w * oc];
+            let (part_w, part_b) = part.split_at_mut(weights);
+            block(x_b, oy0, nr, dy, part_w);
+            for px in dy.chunks_exact(oc) {
+                add_into(part_b, px);
+            }
+        });
+    reduce_partials(partials, weights, oc)
+}
+
 /// A zeroed pooled buffer of `len` floats for per-block partial gradients.
 fn partials_buffer(len: usize) -> Vec<f32> {
     let mut buf = crate::pool::F32.take(len);
