@@ -83,41 +83,21 @@ pub fn dense<T: Tape<f32, Cpu> + Merge<T>>(
     bias: &Param,
     spec: &DenseSpec,
 ) -> Result<Tensor<Shape2, f32, Cpu, T>, PolicyError> {
-    let bad = |expected: String, found: String| PolicyError::Input {
-        what: "dense layer input",
-        expected,
-        found,
-    };
     let Some(first) = inputs.first() else {
-        return Err(bad("at least one input".into(), "none".into()));
+        return Err(no_input());
     };
     let batch = first.shape().0;
     let dev = first.device().clone();
     let widths: Vec<usize> = inputs.iter().map(|x| x.shape().1).collect();
-    let total: usize = widths.iter().sum();
-    let &[w_in, out] = weight.shape() else {
-        return Err(bad(
-            format!("a 2-D kernel `{}`", weight.name()),
-            format!("{:?}", weight.shape()),
-        ));
-    };
-    if w_in != total || bias.shape() != [out] {
-        return Err(bad(
-            format!(
-                "{total} input features for kernel `{}` {:?} and bias {:?}",
-                weight.name(),
-                weight.shape(),
-                bias.shape()
-            ),
-            format!("inputs of widths {widths:?}"),
-        ));
-    }
+    check_shapes(&widths, weight, bias)?;
     if let Some(x) = inputs.iter().find(|x| x.shape().0 != batch) {
-        return Err(bad(
-            format!("batch {batch} in every input"),
-            format!("batch {}", x.shape().0),
-        ));
+        return Err(PolicyError::Input {
+            what: "dense layer input",
+            expected: format!("batch {batch} in every input"),
+            found: format!("batch {}", x.shape().0),
+        });
     }
+    let out = bias.len();
 
     let mut tape = T::default();
     let mut data = Vec::with_capacity(inputs.len());
@@ -131,32 +111,9 @@ pub fn dense<T: Tape<f32, Cpu> + Merge<T>>(
         ghosts.push(x.ghost());
     }
     let chunks = plan(&widths);
-    let w = weight.values();
-    let mut y = vec![0.0f32; batch * out];
-    if chunks.len() == 1 {
-        let c = chunks[0];
-        chunk_product(&data[c.input], widths[c.input], batch, c, w, out, &mut y);
-    } else if !chunks.is_empty() {
-        let mut partials = vec![0.0f32; chunks.len() * batch * out];
-        partials
-            .par_chunks_mut(batch * out)
-            .zip(&chunks)
-            .for_each(|(part, c)| {
-                chunk_product(&data[c.input], widths[c.input], batch, *c, w, out, part);
-            });
-        for part in partials.chunks_exact(batch * out) {
-            for (a, p) in y.iter_mut().zip(part) {
-                *a += p;
-            }
-        }
-    }
+    let rows: Vec<&[f32]> = data.iter().map(Vec::as_slice).collect();
     let relu = spec.activation == Activation::Relu;
-    for row in y.chunks_exact_mut(out) {
-        for (v, b) in row.iter_mut().zip(bias.values()) {
-            let z = *v + b;
-            *v = if relu && z <= 0.0 { 0.0 } else { z };
-        }
-    }
+    let y = forward_values(&rows, &widths, &chunks, batch, weight, bias, relu);
     let mask: Option<Vec<bool>> =
         (T::OWNS_TAPE && relu).then(|| y.iter().map(|v| *v > 0.0).collect());
     let y = dev.try_tensor_from_vec(y, (batch, out))?;
@@ -207,6 +164,113 @@ pub fn dense<T: Tape<f32, Cpu> + Merge<T>>(
         });
     }
     Ok(y.put_tape(tape))
+}
+
+/// [`dense`] on plain buffers, for inference: `inputs` are `(values, width)`, each
+/// `[batch, width]`. The same products in the same order as [`dense`] without a tape, so the
+/// same bits, with no tensors and no copies of the inputs.
+pub(crate) fn dense_values(
+    inputs: &[(&[f32], usize)],
+    batch: usize,
+    weight: &Param,
+    bias: &Param,
+    activation: Activation,
+) -> Result<Vec<f32>, PolicyError> {
+    if inputs.is_empty() {
+        return Err(no_input());
+    }
+    let widths: Vec<usize> = inputs.iter().map(|&(_, w)| w).collect();
+    check_shapes(&widths, weight, bias)?;
+    if let Some(&(x, w)) = inputs.iter().find(|&&(x, w)| x.len() != batch * w) {
+        return Err(PolicyError::Input {
+            what: "dense layer input",
+            expected: format!("{batch} x {w} values"),
+            found: format!("{} values", x.len()),
+        });
+    }
+    let rows: Vec<&[f32]> = inputs.iter().map(|&(x, _)| x).collect();
+    let relu = activation == Activation::Relu;
+    Ok(forward_values(&rows, &widths, &plan(&widths), batch, weight, bias, relu))
+}
+
+/// The error of a dense layer given no input.
+fn no_input() -> PolicyError {
+    PolicyError::Input {
+        what: "dense layer input",
+        expected: "at least one input".into(),
+        found: "none".into(),
+    }
+}
+
+/// Checks inputs of the given widths against `weight` `[sum widths, out]` and `bias` `[out]`.
+fn check_shapes(
+    widths: &[usize],
+    weight: &Param,
+    bias: &Param,
+) -> Result<(), PolicyError> {
+    let bad = |expected: String, found: String| PolicyError::Input {
+        what: "dense layer input",
+        expected,
+        found,
+    };
+    let total: usize = widths.iter().sum();
+    let &[w_in, out] = weight.shape() else {
+        return Err(bad(
+            format!("a 2-D kernel `{}`", weight.name()),
+            format!("{:?}", weight.shape()),
+        ));
+    };
+    if w_in != total || bias.shape() != [out] {
+        return Err(bad(
+            format!(
+                "{total} input features for kernel `{}` {:?} and bias {:?}",
+                weight.name(),
+                weight.shape(),
+                bias.shape()
+            ),
+            format!("inputs of widths {widths:?}"),
+        ));
+    }
+    Ok(())
+}
+
+/// `act(concat(inputs) x W + b)` (`[batch, out]`): the chunks' products, in parallel, summed
+/// in chunk order.
+fn forward_values(
+    inputs: &[&[f32]],
+    widths: &[usize],
+    chunks: &[Chunk],
+    batch: usize,
+    weight: &Param,
+    bias: &Param,
+    relu: bool,
+) -> Vec<f32> {
+    let out = bias.len();
+    let w = weight.values();
+    let mut y = vec![0.0f32; batch * out];
+    if let [c] = chunks {
+        chunk_product(inputs[c.input], widths[c.input], batch, *c, w, out, &mut y);
+    } else if !chunks.is_empty() {
+        let mut partials = vec![0.0f32; chunks.len() * batch * out];
+        partials
+            .par_chunks_mut(batch * out)
+            .zip(chunks)
+            .for_each(|(part, c)| {
+                chunk_product(inputs[c.input], widths[c.input], batch, *c, w, out, part);
+            });
+        for part in partials.chunks_exact(batch * out) {
+            for (a, p) in y.iter_mut().zip(part) {
+                *a += p;
+            }
+        }
+    }
+    for row in y.chunks_exact_mut(out) {
+        for (v, b) in row.iter_mut().zip(bias.values()) {
+            let z = *v + b;
+            *v = if relu && z <= 0.0 { 0.0 } else { z };
+        }
+    }
+    y
 }
 
 /// `dx += dy W^T` for input `input` (`dx` `[batch, width]`), chunk by chunk in parallel: each

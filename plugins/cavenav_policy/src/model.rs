@@ -8,10 +8,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::PolicyError;
 use crate::config::{InputNormalization, ModelConfig};
-use crate::conv::{Activation, Shape4, conv2d};
-use crate::dense::{DenseSpec, Shape2, dense};
+use crate::conv::{Activation, Shape4, conv2d, conv2d_values};
+use crate::dense::{DenseSpec, Shape2, dense, dense_values};
 use crate::input::{ImageData, InputBatch, InputLayout, Predictions};
 use crate::param::Param;
+use crate::pool;
 
 /// Images `[B, H, W, C]` as the network reads them (normalised, NHWC), on dfdx's CPU device.
 pub type ImageTensor<T = NoneTape> = Tensor<Shape4, f32, Cpu, T>;
@@ -212,6 +213,22 @@ impl PolicyNet {
         batch: &InputBatch<'_>,
     ) -> Result<(ImageTensor, LidarTensor), PolicyError> {
         let c = &self.config;
+        let n = self.batch_len(batch)?;
+        let mut pixels = Vec::with_capacity(batch.images.len());
+        self.normalize_images(batch, &mut pixels);
+        let images = self
+            .device
+            .try_tensor_from_vec(pixels, (n, c.image_height, c.image_width, c.image_channels))?;
+        let lidar = self
+            .device
+            .try_tensor_from_vec(batch.lidar.to_vec(), (n, c.vector_inputs()))?;
+        Ok((images, lidar))
+    }
+
+    /// The number of samples in `batch`, checked: as many images as LiDAR scans, each of the
+    /// config's size.
+    fn batch_len(&self, batch: &InputBatch<'_>) -> Result<usize, PolicyError> {
+        let c = &self.config;
         let rays = c.vector_inputs();
         let n = batch.lidar.len() / rays;
         if n == 0 || !batch.lidar.len().is_multiple_of(rays) {
@@ -235,22 +252,21 @@ impl PolicyNet {
                 found: format!("{} values", batch.images.len()),
             });
         }
-        let pixels: Vec<f32> = match batch.images {
-            ImageData::U8(px) => px
-                .iter()
-                .map(|&v| f32::from(v) / self.normalization.image_divisor)
-                .collect(),
-            ImageData::F32(px) => px.to_vec(),
-        };
-        let images = self
-            .device
-            .try_tensor_from_vec(pixels, (n, c.image_height, c.image_width, c.image_channels))?;
-        let lidar = self
-            .device
-            .try_tensor_from_vec(batch.lidar.to_vec(), (n, rays))?;
-        Ok((images, lidar))
+        Ok(n)
     }
 
+    /// The batch's images as the network reads them (u8 divided by the image divisor), in
+    /// place of what `dst` held.
+    fn normalize_images(&self, batch: &InputBatch<'_>, dst: &mut Vec<f32>) {
+        dst.clear();
+        match batch.images {
+            ImageData::U8(px) => {
+                let divisor = self.normalization.image_divisor;
+                dst.extend(px.iter().map(|&v| f32::from(v) / divisor));
+            }
+            ImageData::F32(px) => dst.extend_from_slice(px),
+        }
+    }
     /// Logits `[B, actions]` of images `[B, H, W, C]` (normalised, NHWC) and LiDAR `[B, rays]`
     /// (normalised). Records the backward pass on the inputs' tape, if they carry one.
     pub fn forward<T: Tape<f32, Cpu> + Merge<T>>(
@@ -319,12 +335,40 @@ impl PolicyNet {
 
     /// Action probabilities (softmax of the logits) of a batch, without recording a tape.
     pub fn predict(&self, batch: &InputBatch<'_>) -> Result<Predictions, PolicyError> {
-        let (images, lidar) = self.input_tensors(batch)?;
-        let logits = self.forward::<NoneTape>(images, lidar)?;
-        Ok(Predictions::from_logits(
-            &logits.as_vec(),
-            self.config.actions,
-        ))
+        Ok(Predictions::from_logits(&self.logits(batch)?, self.config.actions))
+    }
+
+    /// Logits `[B, actions]` (row-major) of a batch of observations: [`PolicyNet::forward`]
+    /// without a tape, on plain buffers. The same kernels run in the same order, so the bits
+    /// are the same (tested), without dfdx tensors, zeroed outputs or copies of each layer's
+    /// input, which cost a quarter of a batch's inference.
+    pub fn logits(&self, batch: &InputBatch<'_>) -> Result<Vec<f32>, PolicyError> {
+        let c = &self.config;
+        let n = self.batch_len(batch)?;
+        let mut x = pool::F32.take(batch.images.len());
+        self.normalize_images(batch, &mut x);
+        let mut shape = (c.image_height, c.image_width, c.image_channels);
+        for (i, layer) in self.conv.iter().enumerate() {
+            let (y, next) = conv2d_values(&x, n, shape, &layer.weight, &layer.bias, &c.conv_spec(i))?;
+            pool::F32.give(std::mem::replace(&mut x, y));
+            shape = next;
+        }
+        let mut l = batch.lidar.to_vec();
+        for layer in &self.lidar {
+            let width = l.len() / n;
+            l = dense_values(&[(&l, width)], n, &layer.weight, &layer.bias, Activation::Relu)?;
+        }
+        let last = self.head.len() - 1;
+        let activation = |i: usize| if i == last { Activation::Identity } else { Activation::Relu };
+        let features = [(x.as_slice(), shape.0 * shape.1 * shape.2), (l.as_slice(), l.len() / n)];
+        let head0 = &self.head[0];
+        let mut y = dense_values(&features, n, &head0.weight, &head0.bias, activation(0))?;
+        pool::F32.give(x);
+        for (i, layer) in self.head.iter().enumerate().skip(1) {
+            let width = y.len() / n;
+            y = dense_values(&[(&y, width)], n, &layer.weight, &layer.bias, activation(i))?;
+        }
+        Ok(y)
     }
 }
 
@@ -446,6 +490,36 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn plain_buffer_logits_are_the_tape_free_forward_pass_bit_for_bit() {
+        // Stale pooled buffers full of NaN: an output the kernels forgot to write shows.
+        let stale: Vec<Vec<f32>> = (0..8).map(|i| vec![f32::NAN; 1 << (12 + i)]).collect();
+        stale.into_iter().for_each(|b| pool::F32.give(b));
+        let configs = [
+            tiny_config(),
+            ModelConfig { conv_stride: 2, conv_filters: vec![4, 8, 16], ..tiny_config() },
+            ModelConfig { conv_padding: crate::Padding::Valid, ..tiny_config() },
+            ModelConfig { conv_filters: vec![], lidar_widths: vec![], head_widths: vec![], ..tiny_config() },
+            ModelConfig::fast(),
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for (i, c) in configs.iter().enumerate() {
+            let net = PolicyNet::init(c, 4).unwrap();
+            let image_len = c.image_height * c.image_width * c.image_channels;
+            for n in [1, 3, 64] {
+                let images: Vec<u8> = (0..n * image_len).map(|_| rand::Rng::random(&mut rng)).collect();
+                let lidar: Vec<f32> =
+                    (0..n * c.vector_inputs()).map(|_| rand::Rng::random_range(&mut rng, 0.0..1.0)).collect();
+                let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
+                let (im, li) = net.input_tensors(&batch).unwrap();
+                let expected = net.forward::<NoneTape>(im, li).unwrap().as_vec();
+                let got = net.logits(&batch).unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&expected), "config {i} (`{}`), batch {n}", c.name);
+            }
+        }
     }
 
     #[test]

@@ -29,6 +29,8 @@ use crate::pool;
 
 /// A runtime-shaped 4-D tensor shape: `[batch, height, width, channels]` for activations.
 pub type Shape4 = (usize, usize, usize, usize);
+/// The shape of one sample's activation: `[height, width, channels]`.
+pub type SampleShape = (usize, usize, usize);
 
 /// `act(conv2d(x, weight) + bias)` with the layouts above.
 ///
@@ -45,28 +47,7 @@ pub fn conv2d<T: Tape<f32, Cpu>>(
     spec: &Conv2dSpec,
 ) -> Result<Tensor<Shape4, f32, Cpu, T>, PolicyError> {
     let (batch, in_h, in_w, in_c) = *x.shape();
-    let k = spec.kernel;
-    let &[kh, kw, w_in, out_c] = weight.shape() else {
-        return Err(PolicyError::ConvShape(format!(
-            "kernel `{}` has shape {:?}, expected 4 axes",
-            weight.name(),
-            weight.shape()
-        )));
-    };
-    if (kh, kw, w_in) != (k, k, in_c) {
-        return Err(PolicyError::ConvShape(format!(
-            "kernel `{}` is [{kh}, {kw}, {w_in}, {out_c}], expected [{k}, {k}, {in_c}, _]",
-            weight.name()
-        )));
-    }
-    if bias.shape() != [out_c] {
-        return Err(PolicyError::ConvShape(format!(
-            "bias `{}` has shape {:?} for {out_c} filters",
-            bias.name(),
-            bias.shape()
-        )));
-    }
-    let geom = ConvGeometry::new(batch, (in_h, in_w, in_c), out_c, spec)?;
+    let geom = geometry_of(batch, (in_h, in_w, in_c), weight, bias, spec)?;
     let relu = spec.activation == Activation::Relu;
 
     let (x, mut tape) = x.try_contiguous()?.split_tape();
@@ -85,7 +66,7 @@ pub fn conv2d<T: Tape<f32, Cpu>>(
         &mut out,
         mask.as_deref_mut(),
     );
-    let out = dev.try_tensor_from_vec(out, (batch, geom.out_h, geom.out_w, out_c))?;
+    let out = dev.try_tensor_from_vec(out, (batch, geom.out_h, geom.out_w, geom.out_c))?;
 
     if !T::OWNS_TAPE {
         pool::F32.give(x_data);
@@ -117,4 +98,62 @@ pub fn conv2d<T: Tape<f32, Cpu>>(
         Ok(())
     });
     Ok(out.put_tape(tape))
+}
+
+/// [`conv2d`] on plain buffers, for inference: `x` holds `batch` samples of `in_shape`
+/// (`[in_h, in_w, in_c]`, NHWC); returns the output and its sample shape. The same kernels as
+/// [`conv2d`] without a tape, so the same bits, with no tensors and no copy of the input.
+pub(crate) fn conv2d_values(
+    x: &[f32],
+    batch: usize,
+    in_shape: SampleShape,
+    weight: &Param,
+    bias: &Param,
+    spec: &Conv2dSpec,
+) -> Result<(Vec<f32>, SampleShape), PolicyError> {
+    let geom = geometry_of(batch, in_shape, weight, bias, spec)?;
+    if x.len() != batch * geom.in_sample_len() {
+        return Err(PolicyError::ConvShape(format!(
+            "{} input values for {batch} samples of {in_shape:?}",
+            x.len()
+        )));
+    }
+    // Every output is written by the kernels (tested), so a pooled buffer needs no zeroing.
+    let mut out = pool::F32.take(batch * geom.out_sample_len());
+    let relu = spec.activation == Activation::Relu;
+    kernels::forward(&geom, x, weight.values(), bias.values(), relu, &mut out, None);
+    Ok((out, (geom.out_h, geom.out_w, geom.out_c)))
+}
+
+/// The geometry of a convolution of `[batch, in_shape]` by `weight` and `bias`, whose shapes
+/// are checked against `spec` and the input's channels.
+fn geometry_of(
+    batch: usize,
+    (in_h, in_w, in_c): SampleShape,
+    weight: &Param,
+    bias: &Param,
+    spec: &Conv2dSpec,
+) -> Result<ConvGeometry, PolicyError> {
+    let k = spec.kernel;
+    let &[kh, kw, w_in, out_c] = weight.shape() else {
+        return Err(PolicyError::ConvShape(format!(
+            "kernel `{}` has shape {:?}, expected 4 axes",
+            weight.name(),
+            weight.shape()
+        )));
+    };
+    if (kh, kw, w_in) != (k, k, in_c) {
+        return Err(PolicyError::ConvShape(format!(
+            "kernel `{}` is [{kh}, {kw}, {w_in}, {out_c}], expected [{k}, {k}, {in_c}, _]",
+            weight.name()
+        )));
+    }
+    if bias.shape() != [out_c] {
+        return Err(PolicyError::ConvShape(format!(
+            "bias `{}` has shape {:?} for {out_c} filters",
+            bias.name(),
+            bias.shape()
+        )));
+    }
+    ConvGeometry::new(batch, (in_h, in_w, in_c), out_c, spec)
 }
