@@ -40,8 +40,8 @@ pub const VALIDATION_SEED: u64 = 2000;
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 2;
 
-/// Arguments of `cavenav pipeline`. The defaults took 15 minutes on 2 Xeon cores, 19 on 2 EPYC
-/// cores.
+/// Arguments of `cavenav pipeline`. The defaults took 14.5 minutes on 2 EPYC cores at a quiet
+/// moment (up to 19 on the same, busy, host), 15 on 2 Xeon cores before later speed-ups.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
