@@ -166,7 +166,8 @@ impl ConvGeometry {
         (BLOCK_FLOATS / (self.out_w * self.patch_len()).max(1)).clamp(1, self.out_h)
     }
 
-    /// Number of output-row blocks per sample.
+    /// Number of output-row blocks per sample (the tests check that cases span several).
+    #[cfg(test)]
     pub(crate) fn out_blocks(&self) -> usize {
         self.out_h.div_ceil(self.out_rows_per_block())
     }

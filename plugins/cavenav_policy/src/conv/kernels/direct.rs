@@ -99,7 +99,7 @@ pub(crate) fn forward(
 /// Blocks as the im2col path's: `out_rows_per_block` rows of one sample each.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let band_len = padded_width(g) * g.in_c;
-    block_gradients(g, x, dpre, g.weight_len(), |x_b, oy0, rows, dy, part_w| {
+    block_gradients(g, x, dpre, (g.out_rows_per_block(), g.weight_len()), |x_b, oy0, rows, dy, part_w| {
         with_scratch([band_height(g, rows) * band_len, 0, 0], |[padded, _, _]| {
             pad_band(g, x_b, oy0, rows, padded);
             weight_grad_fma(g, padded, dy, part_w);

@@ -235,7 +235,7 @@ pub(crate) fn forward(
 /// filters. They are transposed back once after the fixed-order sum.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let (patch, oc) = (g.patch_len(), g.out_c);
-    let (dw_t, db) = block_gradients(g, x, dpre, patch * oc, |x_b, oy0, rows, grad, part_wt| {
+    let (dw_t, db) = block_gradients(g, x, dpre, (g.out_rows_per_block(), patch * oc), |x_b, oy0, rows, grad, part_wt| {
         let pixels = rows * g.out_w;
         with_scratch([pixels * patch, 0, 0], |[col, _, _]| {
             im2col(g, x_b, oy0, rows, col);

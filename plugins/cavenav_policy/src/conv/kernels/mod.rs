@@ -189,20 +189,19 @@ fn with_scratch<R>(lens: [usize; 3], f: impl FnOnce([&mut [f32]; 3]) -> R) -> R 
     })
 }
 
-/// Weight and bias gradients summed over blocks of `out_rows_per_block` output rows of one
-/// sample each (the strided paths' blocks): `block(x_b, oy0, rows, dy, part_w)` writes the
-/// weight gradient of output rows `oy0..oy0 + rows` of sample `x_b`, whose pre-activation
-/// gradient is `dy`, into `part_w` (`weights` floats); the bias gradient is added here. The
-/// blocks run in parallel and are summed in block order: `(dw, db)`.
+/// Weight and bias gradients summed over blocks of `rows` output rows of one sample each:
+/// `block(x_b, oy0, nr, dy, part_w)` writes the weight gradient of output rows
+/// `oy0..oy0 + nr` of sample `x_b`, whose pre-activation gradient is `dy`, into `part_w`
+/// (`weights` floats); the bias gradient is added here. The blocks run in parallel and are
+/// summed in block order: `(dw, db)`.
 fn block_gradients(
     g: &ConvGeometry,
     x: &[f32],
     dpre: &[f32],
-    weights: usize,
+    (rows, weights): (usize, usize),
     block: impl Fn(&[f32], usize, usize, &[f32], &mut [f32]) + Sync,
 ) -> (Vec<f32>, Vec<f32>) {
-    let rows = g.out_rows_per_block();
-    let blocks = g.out_blocks();
+    let blocks = g.out_h.div_ceil(rows);
     let oc = g.out_c;
     let part_len = weights + oc;
     let mut partials = partials_buffer(g.batch * blocks * part_len);

@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, finish_pixel, pad_input_rows, partials_buffer, reduce_partials, with_scratch};
+use super::{BandJob, band_jobs, block_gradients, finish_pixel, pad_input_rows, with_scratch};
 use crate::conv::geometry::ConvGeometry;
 use crate::sgemm::{MatMut, MatRef, sgemm};
 
@@ -81,44 +81,27 @@ pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec
     let (k, c, oc, ow) = (g.kernel, g.in_c, g.out_c, g.out_w);
     let (wp, kc) = (ow + k - 1, k * c);
     let rows = band_rows(wp, g.out_h);
-    let bands = g.out_h.div_ceil(rows);
-    let weights = k * kc * oc;
-    let part_len = weights + oc;
-    let mut partials = partials_buffer(g.batch * bands * part_len);
-    partials
-        .par_chunks_mut(part_len)
-        .enumerate()
-        .for_each(|(job, part)| {
-            let (bi, band) = (job / bands, job % bands);
-            let oy0 = band * rows;
-            let nr = rows.min(g.out_h - oy0);
-            let m = (nr - 1) * wp + ow;
-            let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
-            with_scratch([(nr + k - 1) * wp * c, m * oc, 0], |[padded, grad, _]| {
-                pad_input_rows(g, x_b, oy0, nr + k - 1, wp, padded);
-                // The output gradient in the extended layout, zero at wrap-around positions.
-                for r in 0..nr {
-                    let first = bi * g.out_sample_len() + (oy0 + r) * ow * oc;
-                    grad[r * wp * oc..][..ow * oc].copy_from_slice(&dpre[first..][..ow * oc]);
-                    if r + 1 < nr {
-                        grad[(r * wp + ow) * oc..(r + 1) * wp * oc].fill(0.0);
-                    }
+    block_gradients(g, x, dpre, (rows, k * kc * oc), |x_b, oy0, nr, dy, part_w| {
+        let m = (nr - 1) * wp + ow;
+        with_scratch([(nr + k - 1) * wp * c, m * oc, 0], |[padded, grad, _]| {
+            pad_input_rows(g, x_b, oy0, nr + k - 1, wp, padded);
+            // The output gradient in the extended layout, zero at wrap-around positions.
+            for r in 0..nr {
+                grad[r * wp * oc..][..ow * oc].copy_from_slice(&dy[r * ow * oc..][..ow * oc]);
+                if r + 1 < nr {
+                    grad[(r * wp + ow) * oc..(r + 1) * wp * oc].fill(0.0);
                 }
-                let (part_w, part_b) = part.split_at_mut(weights);
-                for (ky, dw) in part_w.chunks_exact_mut(kc * oc).enumerate() {
-                    sgemm(
-                        MatMut::row_major(dw, kc, oc),
-                        false,
-                        MatRef::windows(&padded[ky * wp * c..], m, kc, c).t(),
-                        MatRef::row_major(grad, m, oc),
-                    );
-                }
-                for px in grad.chunks_exact(oc) {
-                    add_into(part_b, px);
-                }
-            });
+            }
+            for (ky, dw) in part_w.chunks_exact_mut(kc * oc).enumerate() {
+                sgemm(
+                    MatMut::row_major(dw, kc, oc),
+                    false,
+                    MatRef::windows(&padded[ky * wp * c..], m, kc, c).t(),
+                    MatRef::row_major(grad, m, oc),
+                );
+            }
         });
-    reduce_partials(partials, weights, oc)
+    })
 }
 
 /// Input gradient, added into `dx` (see [`super::backward_input`]).
