@@ -311,13 +311,8 @@ impl PolicyNet {
                 },
             )?;
         }
-        let last = self.head.len() - 1;
         let spec = |i: usize| DenseSpec {
-            activation: if i == last {
-                Activation::Identity
-            } else {
-                Activation::Relu
-            },
+            activation: self.head_activation(i),
             // The fusion layer's inputs need gradients only if a branch has layers to train.
             input_grad: i > 0 || !self.conv.is_empty() || !self.lidar.is_empty(),
         };
@@ -331,6 +326,11 @@ impl PolicyNet {
             y = dense(vec![y], &layer.weight, &layer.bias, &spec(i))?;
         }
         Ok(y)
+    }
+
+    /// The activation of head layer `i`: ReLU, except none on the last one (the logits).
+    fn head_activation(&self, i: usize) -> Activation {
+        if i + 1 == self.head.len() { Activation::Identity } else { Activation::Relu }
     }
 
     /// Action probabilities (softmax of the logits) of a batch, without recording a tape.
@@ -358,15 +358,13 @@ impl PolicyNet {
             let width = l.len() / n;
             l = dense_values(&[(&l, width)], n, &layer.weight, &layer.bias, Activation::Relu)?;
         }
-        let last = self.head.len() - 1;
-        let activation = |i: usize| if i == last { Activation::Identity } else { Activation::Relu };
         let features = [(x.as_slice(), shape.0 * shape.1 * shape.2), (l.as_slice(), l.len() / n)];
         let head0 = &self.head[0];
-        let mut y = dense_values(&features, n, &head0.weight, &head0.bias, activation(0))?;
+        let mut y = dense_values(&features, n, &head0.weight, &head0.bias, self.head_activation(0))?;
         pool::F32.give(x);
         for (i, layer) in self.head.iter().enumerate().skip(1) {
             let width = y.len() / n;
-            y = dense_values(&[(&y, width)], n, &layer.weight, &layer.bias, activation(i))?;
+            y = dense_values(&[(&y, width)], n, &layer.weight, &layer.bias, self.head_activation(i))?;
         }
         Ok(y)
     }
