@@ -76,6 +76,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
 /// Runs the evaluation `args` describe (with a progress bar per suite) and returns its report;
 /// `--json` and `--report` are left to the caller.
 pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
+    evaluate_with(args, true)
+}
+
+/// [`evaluate`], with or without the progress bars (an evaluation in the background has none).
+pub(crate) fn evaluate_with(args: &EvalArgs, show_progress: bool) -> Result<EvalReport> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
     ensure!(args.envs >= 1, "--envs must be at least 1");
     let preset = assets::load_preset(&args.preset)?;
@@ -97,7 +102,11 @@ pub fn evaluate(args: &EvalArgs) -> Result<EvalReport> {
             reports.push(SuiteReport::new(&name, max_steps, Vec::new()));
             continue;
         }
-        let bar = progress(episodes.len() as u64, &format!("{} {}", driver.name(), suite.name));
+        let bar = if show_progress {
+            progress(episodes.len() as u64, &format!("{} {}", driver.name(), suite.name))
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
         let spec = RunSpec {
             preset: preset.clone(),
             suite,

@@ -1,5 +1,6 @@
 //! Subcommands of `cavenav`, one file each.
 
+mod background;
 mod bench;
 mod collect;
 mod eval;

@@ -25,6 +25,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use super::background::Background;
 use super::collect::{CollectArgs, DEFAULT_COLLECT_SEED, DemoDriver};
 use super::eval::{EvalArgs, evaluate};
 use super::frames::FrameCache;
@@ -36,6 +37,9 @@ use cavenav_core::{EpisodeEnded, Outcome};
 /// Master seed of the validation episodes that pick the DAgger round (neither training nor
 /// evaluation uses it).
 pub const VALIDATION_SEED: u64 = 2000;
+
+/// The drivers of the report, in table order.
+const DRIVERS: [&str; 4] = ["expert", "oracle", "bc", "dagger"];
 
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 2;
@@ -201,12 +205,26 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         );
     };
 
-    header(format!("expert demonstrations ({}), noise {}", args.demos, args.noise));
+    // The teachers need nothing that training makes: they are evaluated on the cores that the
+    // stages before the evaluation leave idle, and so is BC while DAgger trains.
+    let mut background = Background::default();
+    background.start(vec![
+        ("expert", eval_args(&args, DriverArg::Expert, None)),
+        ("oracle", eval_args(&args, DriverArg::Oracle, None)),
+    ])?;
+    eprintln!("evaluating the expert and the oracle in the background");
+    let mut header = |what: String, background: &mut Background| -> Result<()> {
+        background.poll()?;
+        header(what);
+        Ok(())
+    };
+
+    header(format!("expert demonstrations ({}), noise {}", args.demos, args.noise), &mut background)?;
     for (suite, episodes) in &demos {
         super::collect::run(collect_args(&args, suite, *episodes, DemoDriver::Expert, None, DEFAULT_COLLECT_SEED, &layout.demos))?;
     }
 
-    header(format!("behaviour cloning: `{}`, {} epochs", args.model_config, args.epochs));
+    header(format!("behaviour cloning: `{}`, {} epochs", args.model_config, args.epochs), &mut background)?;
     // The frames stay in memory from one training to the next: each round reads only the
     // episodes its rollouts appended.
     let mut frames = FrameCache::default();
@@ -224,13 +242,15 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         val: 0.05,
         out: layout.bc.clone(),
     }, &mut frames)?;
+    background.start(vec![("bc", eval_args(&args, DriverArg::Policy, Some(&layout.bc)))])?;
+    eprintln!("evaluating BC in the background");
 
     let mut current = layout.bc.clone();
     for round in 1..=args.dagger_rounds {
         header(format!(
             "DAgger round {round}/{}: policy rollouts ({}) labelled by the expert, {} epoch(s) of {} (demonstrations and rollouts)",
             args.dagger_rounds, args.rollouts, args.dagger_epochs, samples_text(args.dagger_samples)
-        ));
+        ), &mut background)?;
         let seed = DEFAULT_COLLECT_SEED + u64::from(round);
         for (suite, episodes) in &rollouts {
             super::collect::run(collect_args(&args, suite, *episodes, DemoDriver::Policy, Some(&current), seed, &layout.dagger_data))?;
@@ -257,7 +277,7 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         header(format!(
             "DAgger: every round's network on {} validation episodes per rollout suite (seed {VALIDATION_SEED})",
             args.select_episodes
-        ));
+        ), &mut background)?;
     }
     let selection = select_round(&args, &layout, &rollouts)?;
     let chosen = match selection.chosen() {
@@ -270,18 +290,18 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     header(format!(
         "evaluation: expert, oracle, BC, DAgger on {}, {} episodes each (seed {})",
         args.suites, args.episodes, args.seed
-    ));
-    let drivers: [(&'static str, DriverArg, Option<&Path>); 4] = [
-        ("expert", DriverArg::Expert, None),
-        ("oracle", DriverArg::Oracle, None),
-        ("bc", DriverArg::Policy, Some(&layout.bc)),
-        ("dagger", DriverArg::Policy, Some(&layout.dagger)),
-    ];
-    let mut reports = Vec::new();
-    for (name, driver, model) in drivers {
-        let report = evaluate(&eval_args(&args, driver, model))?;
+    ), &mut background)?;
+    let pending = background.pending();
+    if !pending.is_empty() {
+        eprintln!("still in the background: {}", pending.join(", "));
+    }
+    let dagger = evaluate(&eval_args(&args, DriverArg::Policy, Some(&layout.dagger)))?;
+    let mut reports = background.finish()?;
+    reports.push(("dagger", dagger));
+    // Table order, whichever ended first.
+    reports.sort_by_key(|(name, _)| DRIVERS.iter().position(|d| d == name));
+    for (name, report) in &reports {
         report.write_dir(&layout.eval.join(name))?;
-        reports.push((name, report));
     }
     write_reports(&args, &reports, &selection)?;
     let only: Vec<EvalReport> = reports.iter().map(|(_, r)| r.clone()).collect();

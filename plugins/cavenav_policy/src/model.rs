@@ -5,6 +5,7 @@ use dfdx::shapes::HasShape;
 use rand::SeedableRng;
 use rand::distr::{Distribution, Uniform};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::PolicyError;
 use crate::config::{InputNormalization, ModelConfig};
@@ -20,6 +21,9 @@ pub type ImageTensor<T = NoneTape> = Tensor<Shape4, f32, Cpu, T>;
 pub type LidarTensor<T = NoneTape> = Tensor<Shape2, f32, Cpu, T>;
 /// Action logits `[B, actions]`.
 pub type LogitsTensor<T = NoneTape> = Tensor<Shape2, f32, Cpu, T>;
+
+/// Pixels per parallel task of the image normalisation (a 64x64x3 image is 12,288).
+const NORMALIZE_MIN_LEN: usize = 1 << 14;
 
 /// A weight and its bias.
 #[derive(Clone, Debug)]
@@ -256,15 +260,22 @@ impl PolicyNet {
     }
 
     /// The batch's images as the network reads them (u8 divided by the image divisor), in
-    /// place of what `dst` held.
+    /// place of what `dst` held. Each of the 256 quotients is computed once, with the same
+    /// division, and the pixels are looked up in parallel (nothing is zeroed first).
     fn normalize_images(&self, batch: &InputBatch<'_>, dst: &mut Vec<f32>) {
-        dst.clear();
         match batch.images {
             ImageData::U8(px) => {
                 let divisor = self.normalization.image_divisor;
-                dst.extend(px.iter().map(|&v| f32::from(v) / divisor));
+                let quotient: [f32; 256] = std::array::from_fn(|v| f32::from(v as u8) / divisor);
+                px.par_iter()
+                    .with_min_len(NORMALIZE_MIN_LEN)
+                    .map(|&v| quotient[usize::from(v)])
+                    .collect_into_vec(dst);
             }
-            ImageData::F32(px) => dst.extend_from_slice(px),
+            ImageData::F32(px) => {
+                dst.clear();
+                dst.extend_from_slice(px);
+            }
         }
     }
     /// Logits `[B, actions]` of images `[B, H, W, C]` (normalised, NHWC) and LiDAR `[B, rays]`
@@ -345,7 +356,7 @@ impl PolicyNet {
     pub fn logits(&self, batch: &InputBatch<'_>) -> Result<Vec<f32>, PolicyError> {
         let c = &self.config;
         let n = self.batch_len(batch)?;
-        let mut x = pool::F32.take(batch.images.len());
+        let mut x = pool::F32.take_empty(batch.images.len());
         self.normalize_images(batch, &mut x);
         let mut shape = (c.image_height, c.image_width, c.image_channels);
         for (i, layer) in self.conv.iter().enumerate() {

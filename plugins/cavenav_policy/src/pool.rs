@@ -30,25 +30,35 @@ impl<T: Copy + Default> Pool<T> {
         }
     }
 
+    /// The smallest idle buffer that can hold `len` elements without reallocating.
+    fn best_fit(&self, len: usize) -> Option<Vec<T>> {
+        let mut idle = self.idle.lock().unwrap_or_else(PoisonError::into_inner);
+        let best = idle
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.capacity() >= len)
+            .min_by_key(|(_, b)| b.capacity());
+        best.map(|(i, _)| i).map(|i| idle.swap_remove(i))
+    }
+
     /// A buffer of exactly `len` elements with unspecified contents.
     pub(crate) fn take(&self, len: usize) -> Vec<T> {
-        let reused = {
-            let mut idle = self.idle.lock().unwrap_or_else(PoisonError::into_inner);
-            // Best fit: the smallest idle buffer that can hold `len` without reallocating.
-            let best = idle
-                .iter()
-                .enumerate()
-                .filter(|(_, b)| b.capacity() >= len)
-                .min_by_key(|(_, b)| b.capacity());
-            best.map(|(i, _)| i).map(|i| idle.swap_remove(i))
-        };
-        match reused {
+        match self.best_fit(len) {
             Some(mut buf) => {
                 buf.resize(len, T::default());
                 buf
             }
             None => vec![T::default(); len],
         }
+    }
+
+    /// An empty buffer that can take `capacity` elements without reallocating, for a caller
+    /// that fills it by pushing (no element is written twice).
+    pub(crate) fn take_empty(&self, capacity: usize) -> Vec<T> {
+        let mut buf = self.best_fit(capacity).unwrap_or_default();
+        buf.clear();
+        buf.reserve_exact(capacity);
+        buf
     }
 
     /// Returns a buffer for reuse (dropped if the pool is full).
@@ -83,5 +93,10 @@ mod tests {
         );
         let c = pool.take(10);
         assert_eq!(c.len(), 10);
+        pool.give(b);
+        let d = pool.take_empty(500);
+        assert_eq!((d.len(), d.as_ptr()), (0, ptr), "an empty buffer, the idle one reused");
+        assert!(d.capacity() >= 500);
+        assert!(pool.take_empty(2000).capacity() >= 2000);
     }
 }

@@ -1,0 +1,103 @@
+//! Evaluations on a thread of their own, run while the pipeline collects and trains.
+//!
+//! Collection and training leave a core idle for part of the time: the recorder waits on the
+//! disk, and every SGD step has serial parts (batching, the loss, the bookkeeping between
+//! layers). An evaluation that needs nothing the running stage makes (the expert's and the
+//! oracle's from the start, BC's while DAgger trains) fills those gaps. Each run is
+//! deterministic on its own, so neither changes the other's results.
+
+use std::thread::JoinHandle;
+
+use anyhow::{anyhow, Context, Result};
+
+use super::eval::{evaluate_with, EvalArgs};
+use crate::report::EvalReport;
+
+/// Evaluations that run one after the other on a thread of their own, with a rayon pool of
+/// their own as large as the caller's (`--threads`), without progress bars.
+pub(crate) struct BackgroundEvals {
+    names: Vec<&'static str>,
+    thread: JoinHandle<Result<Vec<EvalReport>>>,
+}
+
+impl BackgroundEvals {
+    /// Starts evaluating each `(name, args)` in turn.
+    pub(crate) fn start(jobs: Vec<(&'static str, EvalArgs)>) -> Result<Self> {
+        let names: Vec<&'static str> = jobs.iter().map(|(name, _)| *name).collect();
+        let threads = rayon::current_num_threads();
+        let thread = std::thread::Builder::new()
+            .name("cavenav-eval".into())
+            .spawn(move || {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .context("cannot start the worker threads")?;
+                pool.install(|| {
+                    jobs.iter()
+                        .map(|(name, args)| evaluate_with(args, false).with_context(|| format!("evaluating {name}")))
+                        .collect()
+                })
+            })
+            .context("cannot start the background evaluation thread")?;
+        Ok(Self { names, thread })
+    }
+
+    /// The drivers evaluated, in order.
+    pub(crate) fn names(&self) -> &[&'static str] {
+        &self.names
+    }
+
+    /// Whether every evaluation has ended (or one failed).
+    pub(crate) fn is_finished(&self) -> bool {
+        self.thread.is_finished()
+    }
+
+    /// Waits for the reports, in the order the jobs were given.
+    pub(crate) fn finish(self) -> Result<Vec<(&'static str, EvalReport)>> {
+        let what = self.names.join(", ");
+        let reports = self
+            .thread
+            .join()
+            .map_err(|_| anyhow!("the background evaluation of {what} panicked"))??;
+        Ok(self.names.into_iter().zip(reports).collect())
+    }
+}
+
+/// The background evaluations of a run, and the reports of those that have ended.
+#[derive(Default)]
+pub(crate) struct Background {
+    running: Vec<BackgroundEvals>,
+    done: Vec<(&'static str, EvalReport)>,
+}
+
+impl Background {
+    /// Starts `jobs` on a thread of their own.
+    pub(crate) fn start(&mut self, jobs: Vec<(&'static str, EvalArgs)>) -> Result<()> {
+        self.running.push(BackgroundEvals::start(jobs)?);
+        Ok(())
+    }
+
+    /// Collects the evaluations that have ended: an error in one stops the run now, not after
+    /// the stages still to come.
+    pub(crate) fn poll(&mut self) -> Result<()> {
+        let (ended, running): (Vec<_>, Vec<_>) = self.running.drain(..).partition(BackgroundEvals::is_finished);
+        self.running = running;
+        for evals in ended {
+            self.done.extend(evals.finish()?);
+        }
+        Ok(())
+    }
+
+    /// The drivers still being evaluated.
+    pub(crate) fn pending(&self) -> Vec<&'static str> {
+        self.running.iter().flat_map(|e| e.names().iter().copied()).collect()
+    }
+
+    /// Waits for every evaluation; returns all the reports (in the order they ended).
+    pub(crate) fn finish(mut self) -> Result<Vec<(&'static str, EvalReport)>> {
+        for evals in self.running.drain(..) {
+            self.done.extend(evals.finish()?);
+        }
+        Ok(self.done)
+    }
+}
