@@ -101,3 +101,54 @@ impl Background {
         Ok(self.done)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::eval::evaluate;
+    use crate::cli::DriverArg;
+
+    fn expert_on(suite: &str) -> EvalArgs {
+        EvalArgs {
+            driver: DriverArg::Expert,
+            model: None,
+            reflexes: Default::default(),
+            suite: suite.into(),
+            episodes: 3,
+            envs: 2,
+            seed: 0,
+            preset: "paper".into(),
+            sensors: None,
+            json: None,
+            report: None,
+            shard: None,
+        }
+    }
+
+    #[test]
+    fn background_reports_are_the_foreground_ones_in_job_order() {
+        let mut background = Background::default();
+        background.start(vec![("first", expert_on("test1")), ("second", expert_on("test2"))]).unwrap();
+        assert_eq!(background.pending(), ["first", "second"]);
+        let reports = background.finish().unwrap();
+        let names: Vec<&str> = reports.iter().map(|(name, _)| *name).collect();
+        assert_eq!(names, ["first", "second"]);
+        assert_eq!(reports[0].1, evaluate(&expert_on("test1")).unwrap());
+        assert_eq!(reports[1].1, evaluate(&expert_on("test2")).unwrap());
+    }
+
+    #[test]
+    fn a_failed_background_evaluation_is_an_error_at_the_next_poll() {
+        let mut background = Background::default();
+        background.start(vec![("expert", expert_on("no-such-suite"))]).unwrap();
+        let error = loop {
+            match background.poll() {
+                Err(e) => break format!("{e:#}"),
+                Ok(()) if background.pending().is_empty() => panic!("the evaluation ended without an error"),
+                Ok(()) => std::thread::sleep(std::time::Duration::from_millis(5)),
+            }
+        };
+        assert!(error.contains("evaluating expert") && error.contains("no-such-suite"), "{error}");
+        assert!(background.pending().is_empty() && background.finish().unwrap().is_empty());
+    }
+}
