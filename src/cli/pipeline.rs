@@ -9,7 +9,9 @@
 //!    fine-tuned on everything so far: `dagger.safetensors`.
 //! 4. The expert, the oracle, the BC policy and the DAgger policy are evaluated on the same
 //!    episodes (`cavenav eval`), which no training stage ever saw: training episodes come from
-//!    master seeds `1000 + round`, evaluation from `--seed` (0).
+//!    master seeds `1000 + round`, evaluation from `--seed` (0). The expert and the oracle are
+//!    evaluated on a thread of their own from the start, and BC while DAgger trains, on the
+//!    cores the other stages leave idle; the reports are the same as one stage after another.
 //!
 //! The policies drive with the contact guard (`eval --contact-guard`) unless
 //! `--no-contact-guard` is given: in DAgger's rollouts and in the evaluation, and every report
@@ -44,8 +46,8 @@ const DRIVERS: [&str; 4] = ["expert", "oracle", "bc", "dagger"];
 /// Version of `report.json`'s layout.
 pub const PIPELINE_SCHEMA: u32 = 2;
 
-/// Arguments of `cavenav pipeline`. The defaults took 14.5 minutes on 2 EPYC cores at a quiet
-/// moment (up to 19 on the same, busy, host), 15 on 2 Xeon cores before later speed-ups.
+/// Arguments of `cavenav pipeline`. The defaults took 14.7 minutes on 2 EPYC cores of a
+/// shared host with other tenants at work (15.6 when busier), 15 on 2 Xeon cores before later speed-ups.
 #[derive(Args, Debug, Clone, Serialize)]
 pub struct PipelineArgs {
     /// Folder for everything the pipeline writes (created; an existing run there is replaced).
