@@ -15,14 +15,14 @@ use crate::report::EvalReport;
 
 /// Evaluations that run one after the other on a thread of their own, with a rayon pool of
 /// their own as large as the caller's (`--threads`), without progress bars.
-pub(crate) struct BackgroundEvals {
+struct BackgroundEvals {
     names: Vec<&'static str>,
     thread: JoinHandle<Result<Vec<EvalReport>>>,
 }
 
 impl BackgroundEvals {
     /// Starts evaluating each `(name, args)` in turn.
-    pub(crate) fn start(jobs: Vec<(&'static str, EvalArgs)>) -> Result<Self> {
+    fn start(jobs: Vec<(&'static str, EvalArgs)>) -> Result<Self> {
         let names: Vec<&'static str> = jobs.iter().map(|(name, _)| *name).collect();
         let threads = rayon::current_num_threads();
         let thread = std::thread::Builder::new()
@@ -43,17 +43,17 @@ impl BackgroundEvals {
     }
 
     /// The drivers evaluated, in order.
-    pub(crate) fn names(&self) -> &[&'static str] {
+    fn names(&self) -> &[&'static str] {
         &self.names
     }
 
     /// Whether every evaluation has ended (or one failed).
-    pub(crate) fn is_finished(&self) -> bool {
+    fn is_finished(&self) -> bool {
         self.thread.is_finished()
     }
 
     /// Waits for the reports, in the order the jobs were given.
-    pub(crate) fn finish(self) -> Result<Vec<(&'static str, EvalReport)>> {
+    fn finish(self) -> Result<Vec<(&'static str, EvalReport)>> {
         let what = self.names.join(", ");
         let reports = self
             .thread

@@ -198,15 +198,6 @@ pub fn run(args: PipelineArgs) -> Result<()> {
     let layout = Layout::new(&args.out);
     let selecting = args.dagger_rounds > 0 && args.select_episodes > 0;
     let stages = 3 + args.dagger_rounds + u32::from(selecting);
-    let mut stage = 0;
-    let mut header = |what: String| {
-        stage += 1;
-        eprintln!(
-            "\n[{stage}/{stages}] {what} ({:.0} s so far)",
-            started.elapsed().as_secs_f64()
-        );
-    };
-
     // The teachers need nothing that training makes: they are evaluated on the cores that the
     // stages before the evaluation leave idle, and so is BC while DAgger trains.
     let mut background = Background::default();
@@ -215,9 +206,16 @@ pub fn run(args: PipelineArgs) -> Result<()> {
         ("oracle", eval_args(&args, DriverArg::Oracle, None)),
     ])?;
     eprintln!("evaluating the expert and the oracle in the background");
+    let mut stage = 0;
+    // Each stage starts by collecting the background evaluations that have ended (an error
+    // in one stops the run there).
     let mut header = |what: String, background: &mut Background| -> Result<()> {
         background.poll()?;
-        header(what);
+        stage += 1;
+        eprintln!(
+            "\n[{stage}/{stages}] {what} ({:.0} s so far)",
+            started.elapsed().as_secs_f64()
+        );
         Ok(())
     };
 
