@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 
-use crate::assets;
+use cavenav_runs::assets;
 
 /// Arguments of `cavenav map`.
 #[derive(Args, Debug)]

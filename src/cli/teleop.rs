@@ -17,9 +17,9 @@ use cavenav_world::Suite;
 use clap::{Args, ValueEnum};
 use std::path::{Path, PathBuf};
 
-use crate::sim::suite_preset;
 use crate::window::{display_available, run_window, WindowError, WindowOptions};
-use crate::{assets, suites, HeadlessPlugins};
+use cavenav_runs::sim::suite_preset;
+use cavenav_runs::{assets, suites, HeadlessPlugins, DEFAULT_COLLECT_SEED};
 
 /// Who drives a headless session without a trace.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,7 +53,7 @@ pub struct TeleopArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Master seed of the episodes (as in `cavenav collect`).
-    #[arg(long, default_value_t = super::collect::DEFAULT_COLLECT_SEED)]
+    #[arg(long, default_value_t = DEFAULT_COLLECT_SEED)]
     pub seed: u64,
     /// Stop after this many episodes (default: when you quit; required with --driver).
     #[arg(long)]
@@ -152,7 +152,7 @@ fn resolve(settings: &TraceSession, preset: &Preset) -> Result<Suite> {
             .with_context(|| format!("map {} cannot host an episode", path.display()))?;
         return Ok(suite);
     }
-    suites::resolve_suite(&settings.suite, preset)
+    Ok(suites::resolve_suite(&settings.suite, preset)?)
 }
 
 fn build_session(

@@ -6,7 +6,7 @@ use cavenav_teleop::hud::{status_lines, RgbaCanvas, GLYPH};
 use cavenav_teleop::{legend, RecordingState, TeleopSession};
 use image::RgbImage;
 
-use crate::draw::{camera_image, top_down_with, Overlay};
+use cavenav_runs::draw::{camera_image, top_down_with, Overlay};
 
 const MARGIN: u32 = 12;
 const LINE: u32 = GLYPH + 4;

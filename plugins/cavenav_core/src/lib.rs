@@ -10,6 +10,7 @@ mod features;
 mod map;
 mod messages;
 mod plugin;
+mod progress;
 mod seeds;
 mod sensor;
 mod settings;
@@ -19,6 +20,7 @@ pub use features::*;
 pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};
+pub use progress::{Progress, Silent};
 pub use seeds::{derive_seed, episode_rng, SeedStream};
 pub use sensor::{
     builtin_overlays, draw_lidar_rays, OverlayCanvas, OverlayFn, SensorAppExt, SensorOverlays, LIDAR_RAY_RGB,

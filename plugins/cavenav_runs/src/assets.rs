@@ -1,18 +1,19 @@
 //! Files shipped inside the binary (presets and the fixed test maps), so `cavenav` works from
 //! any directory. A path on the command line always wins over a built-in name.
 
-use anyhow::{bail, Context, Result};
+use crate::error::bail;
+use crate::{Context, Result};
 use cavenav_core::Preset;
 use std::path::Path;
 
 /// Built-in presets, by name.
-pub const PRESETS: &[(&str, &str)] = &[("paper", include_str!("../assets/presets/paper.toml"))];
+pub const PRESETS: &[(&str, &str)] = &[("paper", include_str!("../../../assets/presets/paper.toml"))];
 
 /// Built-in fixed maps, by name.
 pub const MAPS: &[(&str, &str)] = &[
-    ("test1", include_str!("../assets/maps/test1.txt")),
-    ("test2", include_str!("../assets/maps/test2.txt")),
-    ("test3", include_str!("../assets/maps/test3.txt")),
+    ("test1", include_str!("../../../assets/maps/test1.txt")),
+    ("test2", include_str!("../../../assets/maps/test2.txt")),
+    ("test3", include_str!("../../../assets/maps/test3.txt")),
 ];
 
 /// Loads a preset by built-in name (`paper`) or from a TOML file path.

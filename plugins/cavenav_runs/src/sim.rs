@@ -10,7 +10,24 @@ use cavenav_world::{
 };
 use std::time::{Duration, Instant};
 
-use crate::HeadlessPlugins;
+use bevy_app::{PluginGroup, PluginGroupBuilder};
+
+/// The plugins of a headless simulation: the tick, episodes, sensors, drivers, physics, judge.
+///
+/// Add your own sensor or driver plugins after it; they slot into [`cavenav_core::TickSystems`].
+pub struct HeadlessPlugins;
+
+impl PluginGroup for HeadlessPlugins {
+    fn build(self) -> PluginGroupBuilder {
+        PluginGroupBuilder::start::<Self>()
+            .add(cavenav_core::CorePlugin)
+            .add(cavenav_world::EpisodesPlugin)
+            .add(cavenav_sensors::SensorsPlugin)
+            .add(cavenav_drivers::DriversPlugin)
+            .add(cavenav_physics::PhysicsPlugin)
+            .add(cavenav_judge::JudgePlugin)
+    }
+}
 
 /// What to run: a suite's episodes under a preset, with a driver, in `envs` environments.
 #[derive(Clone, Debug)]

@@ -8,13 +8,14 @@
 
 use std::thread::JoinHandle;
 
-use anyhow::{anyhow, Context, Result};
+use cavenav_core::Silent;
 
-use super::eval::{evaluate_with, EvalArgs};
+use crate::eval::{evaluate, EvalSpec};
 use crate::report::EvalReport;
+use crate::{Context, Error, Result};
 
 /// Evaluations that run one after the other on a thread of their own, with a rayon pool of
-/// their own as large as the caller's (`--threads`), without progress bars.
+/// their own as large as the caller's, without progress.
 struct BackgroundEvals {
     names: Vec<&'static str>,
     thread: JoinHandle<Result<Vec<EvalReport>>>,
@@ -22,7 +23,7 @@ struct BackgroundEvals {
 
 impl BackgroundEvals {
     /// Starts evaluating each `(name, args)` in turn.
-    fn start(jobs: Vec<(&'static str, EvalArgs)>) -> Result<Self> {
+    fn start(jobs: Vec<(&'static str, EvalSpec)>) -> Result<Self> {
         let names: Vec<&'static str> = jobs.iter().map(|(name, _)| *name).collect();
         let threads = rayon::current_num_threads();
         let thread = std::thread::Builder::new()
@@ -31,14 +32,14 @@ impl BackgroundEvals {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
-                    .context("cannot start the worker threads")?;
+                    .map_err(|e| Error::Invalid(format!("cannot start the worker threads: {e}")))?;
                 pool.install(|| {
                     jobs.iter()
-                        .map(|(name, args)| evaluate_with(args, false).with_context(|| format!("evaluating {name}")))
+                        .map(|(name, spec)| evaluate(spec, &Silent).with_context(|| format!("evaluating {name}")))
                         .collect()
                 })
             })
-            .context("cannot start the background evaluation thread")?;
+            .map_err(crate::error::io("cannot start the background evaluation thread"))?;
         Ok(Self { names, thread })
     }
 
@@ -58,7 +59,7 @@ impl BackgroundEvals {
         let reports = self
             .thread
             .join()
-            .map_err(|_| anyhow!("the background evaluation of {what} panicked"))??;
+            .map_err(|_| Error::Invalid(format!("the background evaluation of {what} panicked")))??;
         Ok(self.names.into_iter().zip(reports).collect())
     }
 }
@@ -72,7 +73,7 @@ pub(crate) struct Background {
 
 impl Background {
     /// Starts `jobs` on a thread of their own.
-    pub(crate) fn start(&mut self, jobs: Vec<(&'static str, EvalArgs)>) -> Result<()> {
+    pub(crate) fn start(&mut self, jobs: Vec<(&'static str, EvalSpec)>) -> Result<()> {
         self.running.push(BackgroundEvals::start(jobs)?);
         Ok(())
     }
@@ -105,24 +106,9 @@ impl Background {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::eval::evaluate;
-    use crate::cli::DriverArg;
 
-    fn expert_on(suite: &str) -> EvalArgs {
-        EvalArgs {
-            driver: DriverArg::Expert,
-            model: None,
-            reflexes: Default::default(),
-            suite: suite.into(),
-            episodes: 3,
-            envs: 2,
-            seed: 0,
-            preset: "paper".into(),
-            sensors: None,
-            json: None,
-            report: None,
-            shard: None,
-        }
+    fn expert_on(suite: &str) -> EvalSpec {
+        EvalSpec { suites: vec![suite.into()], episodes: 3, envs: 2, ..EvalSpec::default() }
     }
 
     #[test]
@@ -133,8 +119,8 @@ mod tests {
         let reports = background.finish().unwrap();
         let names: Vec<&str> = reports.iter().map(|(name, _)| *name).collect();
         assert_eq!(names, ["first", "second"]);
-        assert_eq!(reports[0].1, evaluate(&expert_on("test1")).unwrap());
-        assert_eq!(reports[1].1, evaluate(&expert_on("test2")).unwrap());
+        assert_eq!(reports[0].1, evaluate(&expert_on("test1"), &Silent).unwrap());
+        assert_eq!(reports[1].1, evaluate(&expert_on("test2"), &Silent).unwrap());
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The named suites of episodes: the three fixed test maps, fresh winding maps, fresh caves,
 //! or any map file.
 
-use anyhow::{bail, Context, Result};
+use crate::error::bail;
+use crate::{Context, Result};
 use cavenav_core::Preset;
 use cavenav_world::{Generator, MapSource, Suite};
 use std::path::Path;
@@ -73,10 +74,10 @@ fn checked(suite: Suite, preset: &Preset) -> Result<Suite> {
     Ok(suite)
 }
 
-/// Parses `a,b,c` into suites, refusing duplicates.
-pub fn resolve_suites(list: &str, preset: &Preset) -> Result<Vec<Suite>> {
+/// Resolves every suite of `list`, refusing duplicates and an empty list.
+pub fn resolve_suites(list: &[String], preset: &Preset) -> Result<Vec<Suite>> {
     let mut names: Vec<&str> = Vec::new();
-    for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for name in list.iter().map(|s| s.trim()).filter(|s| !s.is_empty()) {
         if names.contains(&name) {
             bail!("suite `{name}` is listed twice");
         }

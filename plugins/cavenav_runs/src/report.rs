@@ -6,7 +6,8 @@
 //! N shard files into the report the unsharded run writes, byte for byte: the merged report,
 //! like an unsharded one, has no `shard` field at all.
 
-use anyhow::{Context, Result};
+use crate::error::io;
+use crate::{Context, Result};
 use cavenav_core::{EpisodeEnded, Outcome};
 use cavenav_judge::SuiteSummary;
 use serde::{Deserialize, Serialize};
@@ -339,18 +340,21 @@ impl EvalReport {
     /// `report.md` ([`EvalReport::markdown`] with the plots), `success.svg` and `steps.svg`
     /// (see [`crate::plot`]).
     pub fn write_dir(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create directory {}", dir.display()))?;
-        let success = crate::plot::success_svg(self)?;
-        let steps = crate::plot::steps_svg(self)?;
+        std::fs::create_dir_all(dir).map_err(io(format!("cannot create directory {}", dir.display())))?;
         let mut md = self.markdown();
-        md.push_str(
-            "\n## Plots\n\n![Success rate per suite with its 95% Wilson interval](success.svg)\n\n\
-             ![Steps of the successful episodes per suite](steps.svg)\n",
-        );
+        #[cfg(feature = "plots")]
+        {
+            let success = crate::plot::success_svg(self).map_err(|e| crate::Error::Format(e.to_string()))?;
+            let steps = crate::plot::steps_svg(self).map_err(|e| crate::Error::Format(e.to_string()))?;
+            md.push_str(
+                "\n## Plots\n\n![Success rate per suite with its 95% Wilson interval](success.svg)\n\n\
+                 ![Steps of the successful episodes per suite](steps.svg)\n",
+            );
+            write_atomic(&dir.join("success.svg"), success.as_bytes())?;
+            write_atomic(&dir.join("steps.svg"), steps.as_bytes())?;
+        }
         self.write_json(&dir.join("report.json"))?;
         write_atomic(&dir.join("report.md"), md.as_bytes())?;
-        write_atomic(&dir.join("success.svg"), success.as_bytes())?;
-        write_atomic(&dir.join("steps.svg"), steps.as_bytes())?;
         Ok(())
     }
 }
@@ -657,11 +661,11 @@ fn md_cell(s: &str) -> String {
 /// Writes `bytes` to `path` via a temporary file in the same directory and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create directory {}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(io(format!("cannot create directory {}", dir.display())))?;
     let name = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
     let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    std::fs::write(&tmp, bytes).map_err(io(format!("cannot write {}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(io(format!("cannot write {}", path.display())))?;
     Ok(())
 }
 

@@ -1,0 +1,189 @@
+//! Agent-steps per second of the whole tick at several environment counts.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use cavenav_core::Progress;
+
+use crate::error::ensure;
+use crate::eval::DriverChoice;
+use crate::sim::{EvalRun, PHASES, RunSpec, TickProfile, add_tick_profiler};
+use crate::{Result, SensorChoice, assets, sensors, suites};
+
+/// What to measure.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BenchSpec {
+    /// Environment counts to measure, in order.
+    pub envs: Vec<u32>,
+    /// Agent-steps to time at each count (after a warm-up of a tenth as many).
+    pub agent_steps: u64,
+    /// Suite the episodes come from.
+    pub suite: String,
+    /// Who drives (the expert or the oracle).
+    pub driver: DriverChoice,
+    /// Preset: a built-in name (`paper`) or a TOML file.
+    pub preset: String,
+    /// Sensor backend (`None`: the preset's).
+    pub sensors: Option<SensorChoice>,
+}
+
+impl Default for BenchSpec {
+    fn default() -> Self {
+        Self {
+            envs: vec![1, 16, 64, 256, 1024],
+            agent_steps: 400_000,
+            suite: "random".into(),
+            driver: DriverChoice::Expert,
+            preset: "paper".into(),
+            sensors: None,
+        }
+    }
+}
+
+/// One environment count's figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BenchRun {
+    /// Environments side by side.
+    pub envs: u32,
+    /// Ticks timed.
+    pub ticks: u64,
+    /// Agent-steps per second of wall time.
+    pub agent_steps_per_s: f64,
+    /// Microseconds per tick of all environments.
+    pub us_per_tick: f64,
+    /// Share of the tick's time per phase.
+    pub phases: BTreeMap<&'static str, f64>,
+    /// Resident memory of the process after warm-up, bytes (Linux only).
+    pub resident_bytes: Option<f64>,
+    /// Resident memory per environment beyond the first, from the difference to the 1-env run
+    /// (Linux only; needs the counts to start at 1).
+    pub memory_per_env_bytes: Option<f64>,
+}
+
+/// Every count's figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BenchReport {
+    /// Worker threads.
+    pub threads: usize,
+    /// The suite.
+    pub suite: String,
+    /// Who drove.
+    pub driver: String,
+    /// One per environment count, in order.
+    pub runs: Vec<BenchRun>,
+}
+
+impl BenchReport {
+    /// The figures as a Markdown table.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        out.push_str("| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |\n");
+        out.push_str("|-----:|------:|--------------:|--------:|------:|-------:|--------:|------:|------:|--------:|\n");
+        for r in &self.runs {
+            let pct = |k: &str| 100.0 * r.phases[k];
+            let _ = writeln!(
+                out,
+                "| {:>4} | {:>5} | {:>13.0} | {:>7.1} | {:>4.0}% | {:>5.0}% | {:>6.0}% | {:>4.0}% | {:>4.0}% | {:>7} |",
+                r.envs,
+                r.ticks,
+                r.agent_steps_per_s,
+                r.us_per_tick,
+                pct("sense"),
+                pct("decide"),
+                pct("physics"),
+                pct("judge"),
+                pct("reset"),
+                r.memory_per_env_bytes.map_or("-".into(), |m| format!("{:.0} KB", m / 1024.0)),
+            );
+        }
+        out
+    }
+}
+
+fn resident_bytes() -> Option<f64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: f64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096.0)
+}
+
+/// Measures the tick as `spec` says; `progress` hears one task per environment count.
+pub fn bench(spec: &BenchSpec, progress: &dyn Progress) -> Result<BenchReport> {
+    ensure!(!spec.envs.is_empty() && spec.envs.iter().all(|&n| n >= 1), "envs needs counts >= 1");
+    ensure!(spec.agent_steps >= 1, "agent steps must be at least 1");
+    ensure!(
+        spec.driver != DriverChoice::Policy,
+        "the bench measures the expert or the oracle; time a policy with an evaluation"
+    );
+    let preset = assets::load_preset(&spec.preset)?;
+    let suite = suites::resolve_suite(&spec.suite, &preset)?;
+    let backend = sensors::resolve(spec.sensors, &preset);
+    sensors::check(backend, progress)?;
+    let mut runs = Vec::new();
+    let mut baseline = None;
+    for &n in &spec.envs {
+        let ticks = (spec.agent_steps / n as u64).max(10);
+        progress.start(&format!("{n} envs"), ticks);
+        let mut run = EvalRun::with_plugins(
+            RunSpec {
+                preset: preset.clone(),
+                suite: suite.clone(),
+                seed: 0,
+                // Far more episodes than the run can finish: every environment stays busy.
+                episodes: (0..(n as u64 * 64).max(4096)).collect(),
+                envs: n,
+                driver: spec.driver.into(),
+            },
+            |app| {
+                sensors::add(app, backend);
+                add_tick_profiler(app);
+            },
+        );
+        for _ in 0..(ticks / 10).max(2) {
+            run.tick();
+        }
+        let resident = resident_bytes();
+        if n == 1 {
+            baseline = resident;
+        }
+        let memory = match (baseline, resident) {
+            (Some(b), Some(a)) if n > 1 => Some((a - b).max(0.0) / (n - 1) as f64),
+            _ => None,
+        };
+        *run.app_mut().world_mut().resource_mut::<TickProfile>() = TickProfile::default();
+        let t0 = Instant::now();
+        for tick in 0..ticks {
+            run.tick();
+            if tick % 64 == 0 {
+                progress.update(tick + 1, None);
+            }
+        }
+        let secs = t0.elapsed().as_secs_f64();
+        progress.finish();
+        let profile = run.app_mut().world().resource::<TickProfile>().clone();
+        let total: f64 = profile.spent.iter().map(|d| d.as_secs_f64()).sum::<f64>().max(1e-12);
+        let phases = PHASES
+            .iter()
+            .map(|(name, _)| name)
+            .zip(profile.spent)
+            .map(|(name, d)| (*name, d.as_secs_f64() / total))
+            .collect::<BTreeMap<_, _>>();
+        runs.push(BenchRun {
+            envs: n,
+            ticks,
+            agent_steps_per_s: (n as u64 * ticks) as f64 / secs,
+            us_per_tick: secs * 1e6 / ticks as f64,
+            phases,
+            resident_bytes: resident,
+            memory_per_env_bytes: memory,
+        });
+    }
+    Ok(BenchReport {
+        threads: rayon::current_num_threads(),
+        suite: spec.suite.clone(),
+        driver: spec.driver.name().to_string(),
+        runs,
+    })
+}

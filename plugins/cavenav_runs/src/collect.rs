@@ -1,0 +1,296 @@
+//! `cavenav collect`: demonstrations of a scripted driver, recorded into a dataset.
+//!
+//! Every agent's (observation, action) pairs are recorded by the recorder plugin while the
+//! episodes run; a dataset that exists is continued (refused if it was recorded with another
+//! schema, other features or other sensor settings).
+//!
+//! Seeds: the default master seed is [`DEFAULT_COLLECT_SEED`] (1000), while `cavenav eval`
+//! defaults to 0. Episode seeds are hashes of (master seed, suite, episode index), so the two
+//! defaults give disjoint episodes and a policy trained on collected data is evaluated on maps
+//! and goals it never saw.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use cavenav_core::{Driver, EpisodeEnded, ObservationFeatures, Outcome, Progress};
+use cavenav_drivers::{DemoNoise, DemoNoisePlugin, ExpertLabelsPlugin};
+use cavenav_policy::{PolicyDriverPlugin, PolicyModel};
+use cavenav_recorder::{DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, RecorderSummary};
+
+use crate::error::{bail, ensure};
+use crate::eval::{DriverChoice, Reflexes};
+use crate::sim::{EvalRun, RunSpec, suite_preset};
+use crate::{Context, Result, SensorChoice, assets, sensors, suites};
+
+/// The master seed `collect` uses unless told otherwise; evaluations use 0.
+pub const DEFAULT_COLLECT_SEED: u64 = 1000;
+
+/// Ticks per window of `noise`.
+const NOISE_WINDOW: u32 = 10;
+
+/// Ticks between two checks of the recorder for a write error.
+const ERROR_POLL_TICKS: u64 = 64;
+
+/// A recording: who drives, on which suites, how many episodes, into which dataset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CollectSpec {
+    /// Who demonstrates. With [`DriverChoice::Policy`] the network of `model` drives and the
+    /// expert labels every frame (DAgger data: the dataset gets an `expert_action` column,
+    /// which training learns instead of the action).
+    pub driver: DriverChoice,
+    /// The checkpoint that drives with [`DriverChoice::Policy`].
+    pub model: Option<PathBuf>,
+    /// The policy driver's rules beyond the network; the labels stay the expert's.
+    pub reflexes: Reflexes,
+    /// Suites: `test1`, `test2`, `test3`, `random`, `caves`, `approach`, or map files.
+    pub suites: Vec<String>,
+    /// Episodes per suite.
+    pub episodes: u64,
+    /// Environments simulated side by side (the dataset does not depend on it).
+    pub envs: u32,
+    /// Master seed of the episodes. The default ([`DEFAULT_COLLECT_SEED`]) differs from an
+    /// evaluation's (0), so that a policy is evaluated on episodes it was not trained on.
+    pub seed: u64,
+    /// Preset: a built-in name (`paper`) or a TOML file.
+    pub preset: String,
+    /// Sensor backend (`None`: the preset's). The data are the same.
+    pub sensors: Option<SensorChoice>,
+    /// Exploration noise: the share of 10-tick windows that start with a burst of random
+    /// actions (about half of it is the share of random ticks). With noise, the dataset gets
+    /// the expert's label of every frame, which training learns (recovery from the states the
+    /// noise leads to). 0: none.
+    pub noise: f32,
+    /// Dataset directory: created, or continued when it holds a dataset of the same schema.
+    pub out: PathBuf,
+}
+
+impl Default for CollectSpec {
+    fn default() -> Self {
+        Self {
+            driver: DriverChoice::Expert,
+            model: None,
+            reflexes: Reflexes::default(),
+            suites: vec!["random".into()],
+            episodes: 100,
+            envs: 64,
+            seed: DEFAULT_COLLECT_SEED,
+            preset: "paper".into(),
+            sensors: None,
+            noise: 0.0,
+            out: PathBuf::from("data"),
+        }
+    }
+}
+
+/// What a recording wrote.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CollectReport {
+    /// Who drove.
+    pub driver: String,
+    /// Master seed of the episodes.
+    pub seed: u64,
+    /// Per suite, in order.
+    pub suites: Vec<SuiteCollected>,
+    /// Episodes in the dataset now, including earlier recordings.
+    pub dataset_episodes: usize,
+    /// Frames in the dataset now.
+    pub dataset_frames: u64,
+}
+
+/// What one suite's recording wrote.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SuiteCollected {
+    /// The suite.
+    pub name: String,
+    /// Episodes written.
+    pub episodes: u64,
+    /// Frames written.
+    pub frames: u64,
+    /// Episodes that ended at the goal, in a crash, at the step limit.
+    pub outcomes: Outcomes,
+}
+
+/// Episodes per outcome.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Outcomes {
+    /// Reached the goal.
+    pub goal: u64,
+    /// Touched a wall.
+    pub crash: u64,
+    /// Ran out of steps.
+    pub timeout: u64,
+}
+
+impl Outcomes {
+    fn count(results: &[EpisodeEnded]) -> Self {
+        let mut counts = Self::default();
+        for r in results {
+            match r.outcome {
+                Outcome::Goal => counts.goal += 1,
+                Outcome::Crash => counts.crash += 1,
+                Outcome::Timeout => counts.timeout += 1,
+            }
+        }
+        counts
+    }
+}
+
+/// Records the demonstrations `spec` describes into its dataset. `progress` hears one task
+/// per suite (its episodes) and the warnings.
+pub fn collect(spec: &CollectSpec, progress: &dyn Progress) -> Result<CollectReport> {
+    ensure!(spec.episodes >= 1, "episodes must be at least 1");
+    ensure!(spec.envs >= 1, "envs must be at least 1");
+    if spec.seed == 0 {
+        progress.warn(
+            "seed 0 is the seed evaluations use by default; a policy trained on these data would be evaluated on its training episodes",
+        );
+    }
+    let preset = assets::load_preset(&spec.preset)?;
+    sensors::check(sensors::resolve(spec.sensors, &preset), progress)?;
+    let suites = suites::resolve_suites(&spec.suites, &preset)?;
+    check_noise(spec.noise)?;
+    let policy = match (&spec.model, spec.driver) {
+        (Some(path), DriverChoice::Policy) => Some(crate::eval::load_model(path, &preset, progress)?),
+        (None, DriverChoice::Policy) => bail!("the policy driver needs a model (a checkpoint file)"),
+        (Some(_), _) => bail!("a model is only used when a policy drives"),
+        (None, _) => None,
+    };
+    ensure!(
+        policy.is_some() || !spec.reflexes.nudge_oscillation,
+        "the oscillation nudge is only used when a policy drives"
+    );
+    let mut collected = Vec::new();
+    for suite in suites {
+        collected.push(collect_suite(spec, &preset, policy.as_ref(), suite, progress)?);
+    }
+    let dataset = cavenav_recorder::Dataset::open(&spec.out)
+        .with_context(|| format!("reading back dataset {}", spec.out.display()))?;
+    Ok(CollectReport {
+        driver: Driver::from(spec.driver).name().to_string(),
+        seed: spec.seed,
+        suites: collected,
+        dataset_episodes: dataset.len(),
+        dataset_frames: dataset.total_frames(),
+    })
+}
+
+/// `noise` is a share of windows.
+pub(crate) fn check_noise(rate: f32) -> Result<()> {
+    ensure!((0.0..=1.0).contains(&rate), "noise must be in [0, 1] (a share of windows), not {rate}");
+    Ok(())
+}
+
+/// Runs one suite's episodes with the recorder on, and closes the recorder.
+fn collect_suite(
+    spec: &CollectSpec,
+    preset: &cavenav_core::Preset,
+    policy: Option<&PolicyModel>,
+    suite: cavenav_world::Suite,
+    progress: &dyn Progress,
+) -> Result<SuiteCollected> {
+    let run_preset = suite_preset(&suite, preset);
+    let mut info = DatasetInfo::from_features(&run_preset, &ObservationFeatures::builtin(&run_preset));
+    let noise = (spec.noise > 0.0).then_some(DemoNoise { rate: spec.noise, window: NOISE_WINDOW });
+    let labelled = policy.is_some() || noise.is_some();
+    if labelled {
+        info = info.with_expert_labels();
+    }
+    let writer = DatasetWriter::create_or_append(&spec.out, &info)
+        .with_context(|| format!("opening dataset {}", spec.out.display()))?;
+    warn_about_repeats(spec, &suite, progress);
+    let plugin = RecorderPlugin::new(writer)
+        .with_context(|| format!("starting the writer of {}", spec.out.display()))?
+        .recording_all_agents();
+    let name = suite.name.clone();
+    let run_spec = RunSpec {
+        preset: preset.clone(),
+        suite,
+        seed: spec.seed,
+        episodes: (0..spec.episodes).collect(),
+        envs: spec.envs,
+        driver: spec.driver.into(),
+    };
+    let backend = sensors::resolve(spec.sensors, preset);
+    let mut run = EvalRun::with_plugins(run_spec, |app| {
+        sensors::add(app, backend);
+        if let Some(model) = policy {
+            app.insert_resource(model.clone());
+            app.add_plugins(PolicyDriverPlugin { settings: spec.reflexes.settings() });
+        }
+        if let Some(noise) = noise {
+            app.add_plugins(DemoNoisePlugin(noise));
+        }
+        if labelled {
+            app.add_plugins(ExpertLabelsPlugin);
+        }
+        app.add_plugins(plugin);
+    });
+    if let Some(problem) = recorder(&mut run).error() {
+        bail!("cannot record into {}: {problem}", spec.out.display());
+    }
+    progress.start(&name, spec.episodes);
+    let mut ticks = 0u64;
+    while !run.is_done() {
+        run.tick();
+        ticks += 1;
+        let mut status = None;
+        if ticks.is_multiple_of(ERROR_POLL_TICKS) {
+            let recorder = recorder(&mut run);
+            if let Some(problem) = recorder.error() {
+                progress.finish();
+                bail!("recording into {} stopped: {problem}", spec.out.display());
+            }
+            status = Some(format!("{} frames written", recorder.summary().frames_written));
+        }
+        progress.update(run.finished() as u64, status.as_deref());
+    }
+    progress.finish();
+    let summary: RecorderSummary = recorder(&mut run)
+        .finish()
+        .with_context(|| format!("finishing dataset {}", spec.out.display()))?;
+    let outcomes = Outcomes::count(&run.into_results());
+    if summary.episodes_dropped > 0 {
+        progress.warn(&format!(
+            "suite {name}: {} episodes were not recorded (see the log, -v)",
+            summary.episodes_dropped
+        ));
+    }
+    Ok(SuiteCollected { name, episodes: summary.episodes_written, frames: summary.frames_written, outcomes })
+}
+
+/// Warns when the dataset already holds some of these episodes (same suite, seed and
+/// driver): appending with the same seed records the same maps and goals again.
+fn warn_about_repeats(spec: &CollectSpec, suite: &cavenav_world::Suite, progress: &dyn Progress) {
+    let Ok(dataset) = cavenav_recorder::Dataset::open(&spec.out) else {
+        return;
+    };
+    let driver: Driver = spec.driver.into();
+    let recorded: BTreeSet<u64> = dataset
+        .episodes()
+        .iter()
+        .filter(|e| e.driver == driver && e.suite.as_deref() == Some(suite.name.as_str()))
+        .map(|e| e.seed)
+        .collect();
+    if recorded.is_empty() {
+        return;
+    }
+    let repeats = (0..spec.episodes)
+        .filter(|&i| recorded.contains(&suite.episode_seed(spec.seed, i)))
+        .count();
+    if repeats > 0 {
+        progress.warn(&format!(
+            "{} already holds {repeats} of these {} {} episodes of suite {} (seed {}); give another seed for new ones",
+            spec.out.display(),
+            spec.episodes,
+            driver.name(),
+            suite.name,
+            spec.seed
+        ));
+    }
+}
+
+fn recorder(run: &mut EvalRun) -> bevy_ecs::prelude::Mut<'_, Recorder> {
+    run.app_mut().world_mut().resource_mut::<Recorder>()
+}

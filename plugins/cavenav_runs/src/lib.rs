@@ -1,0 +1,41 @@
+#![doc = include_str!("../README.md")]
+
+pub mod assets;
+mod background;
+pub mod bench;
+pub mod collect;
+pub mod draw;
+mod error;
+pub mod eval;
+pub mod pipeline;
+#[cfg(feature = "plots")]
+pub mod plot;
+pub mod render;
+pub mod report;
+mod sensors;
+pub mod sim;
+pub mod suites;
+pub mod train;
+
+pub use bench::{bench, BenchReport, BenchSpec};
+pub use collect::{collect, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
+pub use error::{Context, Error, Result};
+pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};
+pub use pipeline::{pipeline, Counts, PipelineReport, PipelineSpec};
+pub use render::{render, RenderReport, RenderSpec};
+pub use report::{EvalReport, Shard, SuiteReport};
+pub use sensors::SensorChoice;
+pub use sim::{EvalRun, HeadlessPlugins, RunSpec};
+pub use train::{train, train_cached, TrainReport, TrainSpec};
+
+pub use cavenav_core::{Progress, Silent};
+pub use cavenav_train::{FrameCache, LrSchedule};
+
+/// The usual imports for scripting cavenav from Rust.
+pub mod prelude {
+    pub use crate::{
+        collect, evaluate, pipeline, train, CollectSpec, DriverChoice, EvalReport, EvalRun, EvalSpec, HeadlessPlugins,
+        PipelineSpec, Progress, RunSpec, Silent, TrainSpec,
+    };
+    pub use cavenav_core::prelude::*;
+}
