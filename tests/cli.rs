@@ -182,3 +182,36 @@ fn render_dumps_identical_frames_on_every_run() {
     );
     assert!(runs[0] == runs[1], "two renders of the same episode differ");
 }
+
+#[test]
+fn a_policy_needs_its_model_and_the_reflex_flags_need_a_policy() {
+    let err = fails(&["eval", "--driver", "policy", "--suite", "test1", "--episodes", "1"]);
+    assert!(err.contains("--model"), "{err}");
+    let err = fails(&["eval", "--nudge-oscillation", "--suite", "test1", "--episodes", "1"]);
+    assert!(err.contains("--nudge-oscillation") && err.contains("--driver policy"), "{err}");
+    let err = fails(&["eval", "--no-contact-guard", "--suite", "test1", "--episodes", "1"]);
+    assert!(err.contains("--no-contact-guard") && err.contains("--driver policy"), "{err}");
+    // collect takes the same rules for its policy rollouts, and refuses them for the expert
+    // before it writes anything.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demos");
+    let err = fails(&["collect", "--no-contact-guard", "--suite", "test1", "--episodes", "1", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("--no-contact-guard") && err.contains("--driver policy"), "{err}");
+    assert!(!out.exists(), "nothing was written");
+}
+
+#[test]
+fn out_of_range_counts_name_their_flag() {
+    for (args, flag) in [
+        (&["eval", "--episodes", "10000000000000"][..], "--episodes"),
+        (&["eval", "--envs", "0"][..], "--envs"),
+        (&["eval", "--envs", "100000000"][..], "--envs"),
+        (&["bench", "--agent-steps", "0"][..], "--agent-steps"),
+        (&["--threads", "0", "eval"][..], "--threads"),
+        (&["--threads", "100000", "eval"][..], "--threads"),
+        (&["pipeline", "--demos", "random=0"][..], "--demos"),
+    ] {
+        let err = fails(args);
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+}

@@ -1,8 +1,8 @@
 //! Same seeds and settings give the same per-episode results, whatever the number of
 //! environments side by side and the number of threads.
 
-use cavenav::prelude::*;
-use cavenav::sim::RunSpec;
+use cavenav_runs::prelude::*;
+
 
 fn run(suite: &str, driver: Driver, episodes: u64, envs: u32) -> Vec<EpisodeEnded> {
     let preset = Preset::paper();

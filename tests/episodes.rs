@@ -1,8 +1,8 @@
 //! A headless App driven tick by tick: episodes start, sense, move, end and restart.
 
 use bevy_ecs::prelude::*;
-use cavenav::prelude::*;
-use cavenav::sim::RunSpec;
+use cavenav_runs::prelude::*;
+
 use cavenav_world::{MapSource, Suite};
 use glam::{UVec2, Vec2};
 

@@ -1,44 +1,47 @@
-//! `cavenav pipeline` end to end at a tiny scale: every artefact is written, the report holds
-//! all four drivers, and the same flags give the same bytes.
+//! The pipeline end to end at a tiny scale: every artefact is written, the report holds all
+//! four drivers, and the same spec gives the same bytes.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use std::path::Path;
+
+use cavenav_runs::{Counts, PipelineSpec, Reflexes, Silent, TrainSpec, pipeline, train};
+use common::Log;
 
 const TINY_MODEL: &str = "name = \"tiny\"\nconv_filters = [2]\nconv_stride = 4\nlidar_widths = [8]\nhead_widths = [8]\nprevious_action = true\n";
 
-fn cavenav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cavenav")).args(args).output().expect("the binary runs")
-}
-
-/// Writes the tiny model config into `dir`.
-fn tiny_model(dir: &Path) -> PathBuf {
+/// A tiny pipeline writing into `out`, its model config in `dir`.
+fn tiny(dir: &Path, out: &Path) -> PipelineSpec {
     let model = dir.join("tiny.toml");
     std::fs::write(&model, TINY_MODEL).unwrap();
-    model
-}
-
-fn pipeline(out: &Path, model: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "pipeline", "--out", out.to_str().unwrap(), "--model-config", model.to_str().unwrap(),
-        "--demos", "test1=2", "--rollouts", "test1=1", "--dagger-rounds", "1", "--epochs", "1",
-        "--suites", "test1", "--episodes", "2", "--envs", "2", "--select-episodes", "2",
-    ];
-    args.extend_from_slice(extra);
-    cavenav(&args)
+    PipelineSpec {
+        out: out.to_path_buf(),
+        model_config: model.display().to_string(),
+        demos: "test1=2".parse().unwrap(),
+        rollouts: "test1=1".parse().unwrap(),
+        dagger_rounds: 1,
+        epochs: 1,
+        suites: vec!["test1".into()],
+        episodes: 2,
+        envs: 2,
+        select_episodes: 2,
+        ..PipelineSpec::default()
+    }
 }
 
 #[test]
 fn the_pipeline_writes_every_artefact_reproducibly() {
     let dir = tempfile::tempdir().unwrap();
-    let model = tiny_model(dir.path());
-    // The same command twice (checkpoints record their datasets' paths, so the same --out);
-    // the first run is moved aside.
+    // The same spec twice (checkpoints record their datasets' paths, so the same out); the
+    // first run is moved aside.
     let (out, a) = (dir.path().join("run"), dir.path().join("first"));
+    let spec = tiny(dir.path(), &out);
     for round in 0..2 {
-        let run = pipeline(&out, &model, &[]);
-        let err = String::from_utf8_lossy(&run.stderr);
-        assert!(run.status.success(), "{err}");
-        assert!(err.contains("report in"), "says where the report is: {err}");
+        let log = Log::default();
+        let report = pipeline(&spec, &log).unwrap();
+        assert!(log.text().contains("report in"), "says where the report is: {}", log.text());
+        let names: Vec<&str> = report.drivers.iter().map(|d| d.name.as_str()).collect();
+        assert_eq!(names, ["expert", "oracle", "bc", "dagger"]);
         if round == 0 {
             std::fs::rename(&out, &a).unwrap();
         }
@@ -46,11 +49,12 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
     let b = out;
     for file in ["bc.safetensors", "dagger.safetensors", "report.json", "report.md", "eval/dagger/report.md"] {
         let (x, y) = (std::fs::read(a.join(file)).unwrap(), std::fs::read(b.join(file)).unwrap());
-        assert!(x == y, "{file} differs between two runs with the same flags");
+        assert!(x == y, "{file} differs between two runs of the same spec");
     }
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
     let names: Vec<&str> = json["drivers"].as_array().unwrap().iter().map(|d| d["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["expert", "oracle", "bc", "dagger"]);
+    assert_eq!(json["settings"]["demos"], "test1=2");
     let md = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(md.contains("| Driver | Map | Accuracy") && md.contains("DAgger x oracle"), "{md}");
     assert!(md.contains("which round") && md.contains("(kept)"), "the round is chosen on validation episodes: {md}");
@@ -62,60 +66,53 @@ fn the_pipeline_writes_every_artefact_reproducibly() {
 #[test]
 fn the_contact_guard_drives_the_policies_unless_turned_off_and_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let model = tiny_model(dir.path());
-    let guard = |json: &serde_json::Value, name: &str| {
-        json["drivers"].as_array().unwrap().iter().find(|d| d["name"] == name).unwrap()["report"]["policy"]["contact_guard"].clone()
-    };
-    for (extra, on) in [(&[][..], true), (&["--no-contact-guard"][..], false)] {
+    for (reflexes, on) in [(Reflexes::default(), true), (Reflexes::NONE, false)] {
         let out = dir.path().join(format!("run-{on}"));
-        let run = pipeline(&out, &model, extra);
-        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let report = pipeline(&PipelineSpec { reflexes, select_episodes: 0, ..tiny(dir.path(), &out) }, &Silent).unwrap();
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert_eq!(md.contains("with the contact guard, in DAgger's rollouts too"), on, "{md}");
         assert_eq!(md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"), on, "{md}");
-        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-        assert_eq!((guard(&json, "bc"), guard(&json, "dagger")), (serde_json::json!(on), serde_json::json!(on)));
-        assert!(json["drivers"][0]["report"]["policy"].is_null(), "the expert drives alone");
+        let guard = |name| report.driver(name).unwrap().policy.as_ref().unwrap().contact_guard;
+        assert_eq!((guard("bc"), guard("dagger")), (on, on));
+        assert!(report.driver("expert").unwrap().policy.is_none(), "the expert drives alone");
     }
 }
 
 #[test]
-fn bad_pipeline_flags_are_refused_before_any_work() {
+fn bad_pipeline_specs_are_refused_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let model = tiny_model(dir.path());
     let out = dir.path().join("run");
-    let run = pipeline(&out, &model, &["--demos", "random=0"]);
-    assert!(!run.status.success());
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(err.contains("--demos") && !err.contains("panicked"), "{err}");
-    assert!(!out.join("data").exists(), "nothing was collected");
+    let err = "random=0".parse::<Counts>().unwrap_err().to_string();
+    assert!(err.contains("random=0"), "{err}");
+    let err = pipeline(&PipelineSpec { lr: 0.0, ..tiny(dir.path(), &out) }, &Silent).unwrap_err().to_string();
+    assert!(err.contains("lr"), "{err}");
+    assert!(!out.exists(), "nothing was written");
     let file = dir.path().join("file");
     std::fs::write(&file, "x").unwrap();
-    let run = pipeline(&file, &model, &[]);
-    assert!(String::from_utf8_lossy(&run.stderr).contains("is a file"));
+    let err = pipeline(&tiny(dir.path(), &file), &Silent).unwrap_err().to_string();
+    assert!(err.contains("is a file"), "{err}");
 }
 
 #[test]
 fn a_dagger_round_trains_as_a_fresh_train_run_would() {
     // The pipeline keeps the frames in memory between trainings and reads only the episodes each
-    // round appended; `cavenav train` in a new process reads everything again.
+    // round appended; a fresh `train` reads everything again.
     let dir = tempfile::tempdir().unwrap();
-    let model = tiny_model(dir.path());
     let out = dir.path().join("run");
-    let run = cavenav(&[
-        "pipeline", "--out", out.to_str().unwrap(), "--model-config", model.to_str().unwrap(),
-        "--demos", "test1=2", "--rollouts", "test1=1", "--dagger-rounds", "2", "--epochs", "1",
-        "--suites", "test1", "--episodes", "1", "--envs", "2",
-    ]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let path = |name: &str| out.join(name).to_str().unwrap().to_string();
-    let fresh = path("fresh-round2.safetensors");
-    let (demos, dagger, init) = (path("data/demos"), path("data/dagger"), path("dagger-round1.safetensors"));
-    let train = cavenav(&[
-        "train", "--data", &demos, "--data", &dagger, "--init", &init, "--epochs", "1", "--batch", "32",
-        "--lr", "0.02", "--seed", "2", "--val", "0.05", "--out", &fresh,
-    ]);
-    assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
-    let (a, b) = (std::fs::read(path("dagger-round2.safetensors")).unwrap(), std::fs::read(&fresh).unwrap());
+    let spec = PipelineSpec { dagger_rounds: 2, episodes: 1, select_episodes: 0, ..tiny(dir.path(), &out) };
+    pipeline(&spec, &Silent).unwrap();
+    let fresh = TrainSpec {
+        data: vec![out.join("data/demos"), out.join("data/dagger")],
+        init: Some(out.join("dagger-round1.safetensors")),
+        epochs: 1,
+        batch: 32,
+        lr: 0.02,
+        seed: 2,
+        val: 0.05,
+        out: out.join("fresh-round2.safetensors"),
+        ..TrainSpec::default()
+    };
+    train(&fresh, &Silent).unwrap();
+    let (a, b) = (std::fs::read(out.join("dagger-round2.safetensors")).unwrap(), std::fs::read(&fresh.out).unwrap());
     assert!(a == b, "round 2 of the pipeline and a fresh `train` on the same data differ");
 }

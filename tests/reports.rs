@@ -1,49 +1,42 @@
-//! Reports for people and Monte Carlo at scale, through the binary: `eval --report DIR`,
-//! `eval --shard I/N` and `report merge`.
+//! Reports: the shards of a run merge into the unsharded report byte for byte, merges of
+//! different runs are refused naming the file, and the report folder has Table 2 and plots.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn cavenav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cavenav")).args(args).output().expect("the binary runs")
+use cavenav_runs::report::{EvalReport, merge};
+use cavenav_runs::{DriverChoice, EvalSpec, Shard, Silent, evaluate};
+
+/// The small evaluation of these tests, sharded as `shard`, under `seed`.
+fn run(shard: Option<Shard>, seed: u64) -> EvalReport {
+    let spec = EvalSpec {
+        driver: DriverChoice::Oracle,
+        suites: vec!["test1".into(), "random".into()],
+        episodes: 6,
+        envs: 2,
+        seed,
+        shard,
+        ..EvalSpec::default()
+    };
+    evaluate(&spec, &Silent).unwrap()
 }
 
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn succeeds(args: &[&str]) {
-    let out = cavenav(args);
-    assert!(out.status.success(), "{args:?} failed: {}", stderr(&out));
-}
-
-/// Runs `args`, expects failure without a panic, and returns stderr.
-fn fails(args: &[&str]) -> String {
-    let out = cavenav(args);
-    assert!(!out.status.success(), "{args:?} should fail; stdout: {}", String::from_utf8_lossy(&out.stdout));
-    let err = stderr(&out);
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-    err
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// The small evaluation of these tests, with `extra` flags, writing JSON to `dir/name`.
-fn eval(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
+/// The small evaluation's JSON, written to `dir/name`.
+fn eval(dir: &Path, name: &str, shard: Option<Shard>, seed: u64) -> PathBuf {
     let json = dir.join(name);
-    let mut args =
-        vec!["eval", "--driver", "oracle", "--suite", "test1,random", "--episodes", "6", "--envs", "2"];
-    args.extend_from_slice(extra);
-    args.extend_from_slice(&["--json", s(&json)]);
-    succeeds(&args);
+    run(shard, seed).write_json(&json).unwrap();
     json
 }
 
 /// The three shards 0/3, 1/3, 2/3 of the small evaluation.
 fn shards(dir: &Path) -> Vec<PathBuf> {
-    (0..3).map(|i| eval(dir, &format!("shard-{i}.json"), &["--shard", &format!("{i}/3")])).collect()
+    (0..3).map(|i| eval(dir, &format!("shard-{i}.json"), Some(Shard::new(i, 3).unwrap()), 0)).collect()
+}
+
+/// Reads the reports and merges them.
+fn merged(files: &[&PathBuf]) -> Result<EvalReport, String> {
+    let inputs: Vec<(PathBuf, EvalReport)> =
+        files.iter().map(|p| EvalReport::read_json(p).map(|r| ((*p).clone(), r))).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    merge(&inputs).map_err(|e| e.to_string())
 }
 
 /// Checks that `svg` is an SVG document whose tags nest properly.
@@ -71,29 +64,18 @@ fn assert_well_formed_svg(svg: &str, what: &str) {
 #[test]
 fn merged_shards_equal_the_unsharded_report_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
-    let whole = eval(dir.path(), "whole.json", &["--report", s(&dir.path().join("whole"))]);
+    let whole = run(None, 0);
+    whole.write_dir(&dir.path().join("whole")).unwrap();
     let parts = shards(dir.path());
-    let first: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&parts[1]).unwrap()).unwrap();
+    let first: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&parts[1]).unwrap()).unwrap();
     assert_eq!(first["shard"], serde_json::json!({"index": 1, "count": 3}));
     assert_eq!(first["suites"][0]["episodes"], 2, "shard 1/3 of 6 holds episodes 1 and 4");
     assert_eq!(first["episodes"], 6);
 
-    let merged = dir.path().join("merged.json");
+    let joined = merged(&[&parts[2], &parts[0], &parts[1]]).unwrap();
+    assert!(joined.to_json() == whole.to_json(), "merged shards differ from the unsharded report");
     let merged_dir = dir.path().join("merged");
-    succeeds(&[
-        "report",
-        "merge",
-        s(&parts[2]),
-        s(&parts[0]),
-        s(&parts[1]),
-        "--out",
-        s(&merged),
-        "--report",
-        s(&merged_dir),
-    ]);
-    let (merged, whole) = (std::fs::read(&merged).unwrap(), std::fs::read(&whole).unwrap());
-    assert!(merged == whole, "merged shards differ from the unsharded report");
+    joined.write_dir(&merged_dir).unwrap();
     for file in ["report.json", "report.md", "success.svg", "steps.svg"] {
         let a = std::fs::read(dir.path().join("whole").join(file)).unwrap();
         let b = std::fs::read(merged_dir.join(file)).unwrap();
@@ -105,48 +87,38 @@ fn merged_shards_equal_the_unsharded_report_byte_for_byte() {
 fn merge_refuses_overlapping_missing_and_foreign_shards() {
     let dir = tempfile::tempdir().unwrap();
     let parts = shards(dir.path());
-    let out = dir.path().join("m.json");
     let copy = dir.path().join("copy-of-0.json");
     std::fs::copy(&parts[0], &copy).unwrap();
 
-    let err =
-        fails(&["report", "merge", s(&parts[0]), s(&parts[1]), s(&copy), s(&parts[2]), "--out", s(&out)]);
-    assert!(
-        err.contains("copy-of-0.json") && err.contains("shard-0.json") && err.contains("overlap"),
-        "{err}"
-    );
-
-    let err = fails(&["report", "merge", s(&parts[0]), s(&parts[2]), "--out", s(&out)]);
+    let err = merged(&[&parts[0], &parts[1], &copy, &parts[2]]).unwrap_err();
+    assert!(err.contains("copy-of-0.json") && err.contains("shard-0.json") && err.contains("overlap"), "{err}");
+    let err = merged(&[&parts[0], &parts[2]]).unwrap_err();
     assert!(err.contains("missing") && err.contains("shard 1"), "{err}");
-
-    let half = eval(dir.path(), "half.json", &["--shard", "1/2"]);
-    let err = fails(&["report", "merge", s(&parts[0]), s(&half), "--out", s(&out)]);
+    let half = eval(dir.path(), "half.json", Some(Shard::new(1, 2).unwrap()), 0);
+    let err = merged(&[&parts[0], &half]).unwrap_err();
     assert!(err.contains("half.json") && err.contains("1/2") && err.contains("0/3"), "{err}");
-
     let junk = dir.path().join("notes.json");
     std::fs::write(&junk, "{\"hello\": 1}").unwrap();
-    let err = fails(&["report", "merge", s(&parts[0]), s(&junk), "--out", s(&out)]);
+    let err = merged(&[&parts[0], &junk]).unwrap_err();
     assert!(err.contains("notes.json") && err.contains("not a cavenav report"), "{err}");
-    assert!(!out.exists(), "a refused merge must write nothing");
 }
 
 #[test]
 fn merge_refuses_shards_of_different_seeds() {
     let dir = tempfile::tempdir().unwrap();
-    let a = eval(dir.path(), "a.json", &["--shard", "0/2", "--seed", "0"]);
-    let b = eval(dir.path(), "b.json", &["--shard", "1/2", "--seed", "1"]);
-    let err = fails(&["report", "merge", s(&a), s(&b), "--out", s(&dir.path().join("m.json"))]);
+    let a = eval(dir.path(), "a.json", Some(Shard::new(0, 2).unwrap()), 0);
+    let b = eval(dir.path(), "b.json", Some(Shard::new(1, 2).unwrap()), 1);
+    let err = merged(&[&a, &b]).unwrap_err();
     assert!(err.contains("b.json") && err.contains("a.json") && err.contains("seed"), "{err}");
 }
 
 #[test]
 fn impossible_shards_are_refused() {
-    let base = ["eval", "--driver", "oracle", "--suite", "test1", "--episodes", "3", "--shard"];
-    let err = fails(&[&base[..], &["3/3"]].concat());
+    let err = "3/3".parse::<Shard>().unwrap_err().to_string();
     assert!(err.contains("3/3") && err.contains("0 to 2"), "{err}");
-    let err = fails(&[&base[..], &["x"]].concat());
+    let err = "x".parse::<Shard>().unwrap_err().to_string();
     assert!(err.contains("`x`") && err.contains("I/N"), "{err}");
-    let err = fails(&[&base[..], &["1/0"]].concat());
+    let err = "1/0".parse::<Shard>().unwrap_err().to_string();
     assert!(err.contains("at least 1"), "{err}");
 }
 
@@ -154,32 +126,16 @@ fn impossible_shards_are_refused() {
 fn report_dir_has_table_2_and_both_plots() {
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report");
-    let json = dir.path().join("r.json");
-    succeeds(&[
-        "eval",
-        "--driver",
-        "expert",
-        "--suite",
-        "test1,random",
-        "--episodes",
-        "6",
-        "--envs",
-        "2",
-        "--json",
-        s(&json),
-        "--report",
-        s(&report),
-    ]);
-    assert!(std::fs::read(&json).unwrap() == std::fs::read(report.join("report.json")).unwrap());
+    let spec = EvalSpec { suites: vec!["test1".into(), "random".into()], episodes: 6, envs: 2, ..EvalSpec::default() };
+    let result = evaluate(&spec, &Silent).unwrap();
+    result.write_dir(&report).unwrap();
+    assert_eq!(std::fs::read_to_string(report.join("report.json")).unwrap(), result.to_json());
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("| Map | Accuracy | 95% CI | Average Time |"), "{md}");
     for suite in ["test1", "random"] {
         assert_eq!(md.lines().filter(|l| l.starts_with(&format!("| {suite} |"))).count(), 2, "{md}");
     }
-    assert!(
-        md.contains("| driver | expert |") && md.contains("| seed | 0 |") && md.contains("Crash"),
-        "{md}"
-    );
+    assert!(md.contains("| driver | expert |") && md.contains("| seed | 0 |") && md.contains("Crash"), "{md}");
     for plot in ["success.svg", "steps.svg"] {
         let svg = std::fs::read_to_string(report.join(plot)).unwrap();
         assert_well_formed_svg(&svg, plot);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use cavenav::draw::{camera_image, top_down, Overlay};
+use cavenav_runs::draw::{camera_image, top_down, Overlay};
 use cavenav::window::{FrameLayout, TEXT};
 use cavenav_core::{Camera, Lidar, Pose, Preset};
 use cavenav_policy::{InputNormalization, ModelConfig, PolicyNet};
@@ -259,7 +259,7 @@ fn the_window_shows_the_offscreen_render_and_the_hud() {
 
     // The same state offscreen: episode 0 of test2 under seed 4, the agent at its start.
     let preset = Preset::paper();
-    let suite = cavenav::suites::resolve_suite("test2", &preset).unwrap();
+    let suite = cavenav_runs::suites::resolve_suite("test2", &preset).unwrap();
     let setup = suite.setup(&preset, 4, 0).unwrap();
     let pose = Pose { position: setup.map.start, heading_deg: setup.map.start_heading_deg };
     let layout = FrameLayout::for_preset(&preset);

@@ -4,7 +4,7 @@
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
-use cavenav::sim::{EvalRun, RunSpec};
+use cavenav_runs::{EvalRun, RunSpec};
 use cavenav_beacon::{BeaconPlugin, OVERLAY_RGB};
 use cavenav_core::{Action, Agent, Driver, FeatureValue, ObservationFeatures, Preset};
 use cavenav_policy::{Checkpoint, InputRows, ModelConfig, PolicyDriverPlugin, PolicyModel, PolicyNet};
@@ -36,7 +36,7 @@ fn features_with_beacon(preset: &Preset) -> ObservationFeatures {
 fn run_spec(preset: &Preset, episodes: u64, driver: Driver) -> RunSpec {
     RunSpec {
         preset: preset.clone(),
-        suite: cavenav::suites::resolve_suite("test1", preset).unwrap(),
+        suite: cavenav_runs::suites::resolve_suite("test1", preset).unwrap(),
         seed: 3,
         episodes: (0..episodes).collect(),
         envs: 2,
@@ -127,7 +127,7 @@ fn beacon_readings_reach_the_dataset_the_policy_input_and_the_frame_dump() {
     }
 
     // The frame dump draws the beacon's overlay (its range circle); without the plugin, not.
-    let dump = |world: &World, agent| cavenav::draw::agent_top_down(world, agent, &[], &preset, 8).unwrap();
+    let dump = |world: &World, agent| cavenav_runs::draw::agent_top_down(world, agent, &[], &preset, 8).unwrap();
     let beacon_pixels = |img: &image::RgbImage| img.pixels().filter(|p| p.0 == OVERLAY_RGB).count();
     assert!(beacon_pixels(&dump(world, agents[0])) > 100);
     let mut plain = EvalRun::new(run_spec(&preset, 1, Driver::Expert));

@@ -9,6 +9,7 @@
 //! defaults give disjoint episodes and a policy trained on collected data is evaluated on maps
 //! and goals it never saw.
 
+use bevy_app::App;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -140,6 +141,17 @@ impl Outcomes {
 /// Records the demonstrations `spec` describes into its dataset. `progress` hears one task
 /// per suite (its episodes) and the warnings.
 pub fn collect(spec: &CollectSpec, progress: &dyn Progress) -> Result<CollectReport> {
+    run_collection(spec, progress, None)
+}
+
+/// [`collect`], with `extend` adding plugins or resources to each suite's App (a sensor
+/// plugin, a driver of your own) before its environments are spawned: the dataset records
+/// every feature of that App, plugins' included, and a model is checked against them.
+pub fn collect_with(spec: &CollectSpec, progress: &dyn Progress, extend: &dyn Fn(&mut App)) -> Result<CollectReport> {
+    run_collection(spec, progress, Some(extend))
+}
+
+fn run_collection(spec: &CollectSpec, progress: &dyn Progress, extend: Option<&dyn Fn(&mut App)>) -> Result<CollectReport> {
     ensure!(spec.episodes >= 1, "episodes must be at least 1");
     ensure!(spec.envs >= 1, "envs must be at least 1");
     if spec.seed == 0 {
@@ -152,7 +164,7 @@ pub fn collect(spec: &CollectSpec, progress: &dyn Progress) -> Result<CollectRep
     let suites = suites::resolve_suites(&spec.suites, &preset)?;
     check_noise(spec.noise)?;
     let policy = match (&spec.model, spec.driver) {
-        (Some(path), DriverChoice::Policy) => Some(crate::eval::load_model(path, &preset, progress)?),
+        (Some(path), DriverChoice::Policy) => Some(crate::eval::load_model(path, &preset, extend, progress)?),
         (None, DriverChoice::Policy) => bail!("the policy driver needs a model (a checkpoint file)"),
         (Some(_), _) => bail!("a model is only used when a policy drives"),
         (None, _) => None,
@@ -163,7 +175,7 @@ pub fn collect(spec: &CollectSpec, progress: &dyn Progress) -> Result<CollectRep
     );
     let mut collected = Vec::new();
     for suite in suites {
-        collected.push(collect_suite(spec, &preset, policy.as_ref(), suite, progress)?);
+        collected.push(collect_suite(spec, &preset, policy.as_ref(), suite, extend, progress)?);
     }
     let dataset = cavenav_recorder::Dataset::open(&spec.out)
         .with_context(|| format!("reading back dataset {}", spec.out.display()))?;
@@ -188,10 +200,15 @@ fn collect_suite(
     preset: &cavenav_core::Preset,
     policy: Option<&PolicyModel>,
     suite: cavenav_world::Suite,
+    extend: Option<&dyn Fn(&mut App)>,
     progress: &dyn Progress,
 ) -> Result<SuiteCollected> {
     let run_preset = suite_preset(&suite, preset);
-    let mut info = DatasetInfo::from_features(&run_preset, &ObservationFeatures::builtin(&run_preset));
+    let features = match extend {
+        None => ObservationFeatures::builtin(&run_preset),
+        Some(extend) => crate::eval::features_of(&run_preset, extend),
+    };
+    let mut info = DatasetInfo::from_features(&run_preset, &features);
     let noise = (spec.noise > 0.0).then_some(DemoNoise { rate: spec.noise, window: NOISE_WINDOW });
     let labelled = policy.is_some() || noise.is_some();
     if labelled {
@@ -215,6 +232,9 @@ fn collect_suite(
     let backend = sensors::resolve(spec.sensors, preset);
     let mut run = EvalRun::with_plugins(run_spec, |app| {
         sensors::add(app, backend);
+        if let Some(extend) = extend {
+            extend(app);
+        }
         if let Some(model) = policy {
             app.insert_resource(model.clone());
             app.add_plugins(PolicyDriverPlugin { settings: spec.reflexes.settings() });

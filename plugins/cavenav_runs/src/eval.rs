@@ -1,7 +1,7 @@
 //! Monte-Carlo evaluation: a driver over suites of episodes, into an [`EvalReport`].
 
 use bevy_app::App;
-use cavenav_core::{Driver, Preset, Progress};
+use cavenav_core::{Driver, ObservationFeatures, Preset, Progress};
 use cavenav_policy::{Checkpoint, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -124,12 +124,17 @@ impl Default for EvalSpec {
 /// Runs the evaluation `spec` describes and returns its report. `progress` hears one task per
 /// suite (its episodes).
 pub fn evaluate(spec: &EvalSpec, progress: &dyn Progress) -> Result<EvalReport> {
-    evaluate_with(spec, progress, &|_| {})
+    run_evaluation(spec, progress, None)
 }
 
 /// [`evaluate`], with `extend` adding plugins or resources to each suite's App (a sensor
-/// plugin, a driver of your own) before its environments are spawned.
+/// plugin, a driver of your own) before its environments are spawned. A model is checked
+/// against the features of that App, plugins' included.
 pub fn evaluate_with(spec: &EvalSpec, progress: &dyn Progress, extend: &dyn Fn(&mut App)) -> Result<EvalReport> {
+    run_evaluation(spec, progress, Some(extend))
+}
+
+fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn Fn(&mut App)>) -> Result<EvalReport> {
     ensure!(spec.episodes >= 1, "episodes must be at least 1");
     ensure!(spec.envs >= 1, "envs must be at least 1");
     let preset = assets::load_preset(&spec.preset)?;
@@ -138,7 +143,7 @@ pub fn evaluate_with(spec: &EvalSpec, progress: &dyn Progress, extend: &dyn Fn(&
     let suites = suites::resolve_suites(&spec.suites, &preset)?;
     let driver: Driver = spec.driver.into();
     let settings = spec.reflexes.settings();
-    let policy = policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, progress)?;
+    let policy = policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, extend, progress)?;
     let policy_info = spec.model.as_deref().map(|path| policy_info(path, &settings)).transpose()?;
     let episodes = spec.shard.unwrap_or(Shard::WHOLE).episodes(spec.episodes);
     if let Some(shard) = spec.shard {
@@ -162,11 +167,13 @@ pub fn evaluate_with(spec: &EvalSpec, progress: &dyn Progress, extend: &dyn Fn(&
         };
         let run = EvalRun::with_plugins(run_spec, |app| {
             sensors::add(app, backend);
+            if let Some(extend) = extend {
+                extend(app);
+            }
             if let Some((model, plugin)) = &policy {
                 app.insert_resource(model.clone());
                 app.add_plugins(plugin.clone());
             }
-            extend(app);
         });
         let results = run.run(|done| progress.update(done as u64, None));
         progress.finish();
@@ -207,6 +214,7 @@ pub(crate) fn policy_plugin(
     model: Option<&Path>,
     reflexes: Reflexes,
     preset: &Preset,
+    extend: Option<&dyn Fn(&mut App)>,
     progress: &dyn Progress,
 ) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
     let Some(path) = model else {
@@ -217,16 +225,36 @@ pub(crate) fn policy_plugin(
     if driver != DriverChoice::Policy {
         bail!("a model is only used when a policy drives (the driver is {})", driver.name());
     }
-    let model = load_model(path, preset, progress)?;
+    let model = load_model(path, preset, extend, progress)?;
     Ok(Some((model, PolicyDriverPlugin { settings: reflexes.settings() })))
 }
 
-/// Loads a checkpoint once (the Apps of all suites share it) and checks it against the preset.
-pub(crate) fn load_model(path: &Path, preset: &Preset, progress: &dyn Progress) -> Result<PolicyModel> {
+/// Loads a checkpoint once (the Apps of all suites share it) and checks it against the
+/// preset's sensors, or against the features of an App that `extend` builds.
+pub(crate) fn load_model(
+    path: &Path,
+    preset: &Preset,
+    extend: Option<&dyn Fn(&mut App)>,
+    progress: &dyn Progress,
+) -> Result<PolicyModel> {
     let checkpoint = Checkpoint::load(path).context("cannot load the model checkpoint")?;
     let net = checkpoint.net;
     let summary = format!("`{}`, {} parameters", net.config().name, net.num_params());
-    let model = PolicyModel::new(net, preset).with_context(|| format!("model {}", path.display()))?;
+    let model = match extend {
+        None => PolicyModel::new(net, preset),
+        Some(extend) => PolicyModel::for_features(net, &features_of(preset, extend), preset),
+    };
+    let model = model.with_context(|| format!("model {}", path.display()))?;
     progress.note(&format!("policy: {} ({summary})", path.display()));
     Ok(model)
+}
+
+/// The observation features of an App with `preset` that `extend` adds plugins to: the
+/// built-in ones, then every sensor plugin's.
+pub(crate) fn features_of(preset: &Preset, extend: &dyn Fn(&mut App)) -> ObservationFeatures {
+    let mut app = App::new();
+    app.insert_resource(preset.clone());
+    extend(&mut app);
+    ObservationFeatures::init(app.world_mut());
+    app.world_mut().remove_resource::<ObservationFeatures>().unwrap_or_else(|| ObservationFeatures::builtin(preset))
 }

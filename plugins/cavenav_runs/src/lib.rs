@@ -18,7 +18,7 @@ pub mod suites;
 pub mod train;
 
 pub use bench::{bench, BenchReport, BenchSpec};
-pub use collect::{collect, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
+pub use collect::{collect, collect_with, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
 pub use error::{Context, Error, Result};
 pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};
 pub use pipeline::{pipeline, Counts, PipelineReport, PipelineSpec};
@@ -33,6 +33,7 @@ pub use cavenav_train::{FrameCache, LrSchedule};
 
 /// The usual imports for scripting cavenav from Rust.
 pub mod prelude {
+    pub use crate::suites::{resolve_suite, SUITE_NAMES};
     pub use crate::{
         collect, evaluate, pipeline, train, CollectSpec, DriverChoice, EvalReport, EvalRun, EvalSpec, HeadlessPlugins,
         PipelineSpec, Progress, RunSpec, Silent, TrainSpec,

@@ -83,7 +83,7 @@ pub fn render(spec: &RenderSpec, progress: &dyn Progress) -> Result<RenderReport
     ensure!((1..=64).contains(&spec.scale), "scale must be 1..=64");
     ensure!((1..=64).contains(&spec.cell_px), "cell px must be 1..=64");
     let preset = assets::load_preset(&spec.preset)?;
-    let policy = crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, progress)?;
+    let policy = crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, None, progress)?;
     let suite = suites::resolve_suite(&spec.suite, &preset)?;
     let backend = sensors::resolve(spec.sensors, &preset);
     sensors::check(backend, progress)?;
