@@ -4,11 +4,13 @@
 use cavenav_runs::prelude::*;
 
 
-fn run(suite: &str, driver: Driver, episodes: u64, envs: u32) -> Vec<EpisodeEnded> {
+fn run(suite: &str, driver: &str, episodes: u64, envs: u32) -> Vec<EpisodeEnded> {
     let preset = Preset::paper();
     let suite = resolve_suite(suite, &preset).unwrap();
-    EvalRun::new(RunSpec { preset, suite, seed: 7, episodes: (0..episodes).collect(), envs, driver })
+    EvalRun::new(RunSpec { preset, suite, seed: 7, episodes: (0..episodes).collect(), envs, driver: driver.into() })
+        .unwrap()
         .run(|_| {})
+        .unwrap()
         .into_iter()
         // Which environment entity ran an episode is bookkeeping, not a result.
         .map(|r| EpisodeEnded { env: None, ..r })
@@ -21,7 +23,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 
 #[test]
 fn results_do_not_depend_on_envs_or_threads() {
-    for (suite, driver) in [("random", Driver::Expert), ("caves", Driver::Oracle)] {
+    for (suite, driver) in [("random", "expert"), ("caves", "oracle")] {
         let one = in_pool(1, || run(suite, driver, 6, 1));
         let many = in_pool(2, || run(suite, driver, 6, 4));
         let again = in_pool(2, || run(suite, driver, 6, 4));

@@ -23,14 +23,14 @@ fn corridor() -> CaveMap {
     map
 }
 
-fn spec(driver: Driver, episodes: u64) -> RunSpec {
+fn spec(driver: &str, episodes: u64) -> RunSpec {
     RunSpec {
         preset: Preset::paper(),
         suite: Suite { name: "corridor".into(), source: MapSource::Fixed(corridor()), max_steps: 500 },
         seed: 0,
         episodes: (0..episodes).collect(),
         envs: 1,
-        driver,
+        driver: driver.into(),
     }
 }
 
@@ -43,14 +43,14 @@ fn agent(run: &mut EvalRun) -> (Pose, Lidar, Camera) {
 
 #[test]
 fn an_episode_senses_moves_and_reaches_the_goal() {
-    let mut run = EvalRun::new(spec(Driver::Oracle, 1));
+    let mut run = EvalRun::new(spec("oracle", 1)).unwrap();
     // Before the first tick the agent stands at the map's start.
     let (pose, ..) = agent(&mut run);
     assert_eq!(pose.position, Vec2::new(3.5, 4.5));
 
     // Tick 1: the sensors read the start pose; the goal is straight ahead, so the camera's
     // centre column is red and the oracle drives forward by one step.
-    run.tick();
+    run.tick().unwrap();
     let (pose, lidar, camera) = agent(&mut run);
     assert_eq!(lidar.ranges.len(), 20);
     let [r, g, b] = camera.pixel(32, 32);
@@ -60,7 +60,7 @@ fn an_episode_senses_moves_and_reaches_the_goal() {
     // The goal's near face is at x = 14, the body touches it when its centre reaches x = 13:
     // 9.5 cells from the start, 95 forward steps.
     while !run.is_done() {
-        run.tick();
+        run.tick().unwrap();
     }
     let results = run.into_results();
     assert_eq!(results[0].outcome, Outcome::Goal);
@@ -73,9 +73,9 @@ fn driving_into_a_wall_is_a_crash_and_the_next_episode_starts() {
     map.clear_goal();
     map.set_goal(UVec2::new(17, 6)); // far from the straight path up
     map.start_heading_deg = -90.0; // facing the top wall, 3.5 cells away
-    let mut spec = spec(Driver::Expert, 2);
+    let mut spec = spec("expert", 2);
     spec.suite.source = MapSource::Fixed(map);
-    let mut run = EvalRun::new(spec);
+    let mut run = EvalRun::new(spec).unwrap();
     // Force "forward" every tick by replacing the driver's choice after Decide.
     run.app_mut().add_systems(
         SimTick,
@@ -85,7 +85,7 @@ fn driving_into_a_wall_is_a_crash_and_the_next_episode_starts() {
     );
     let mut ticks = 0;
     while run.finished() == 0 {
-        run.tick();
+        run.tick().unwrap();
         ticks += 1;
         assert!(ticks < 100, "no crash after 100 ticks");
     }
@@ -96,4 +96,23 @@ fn driving_into_a_wall_is_a_crash_and_the_next_episode_starts() {
     let (pose, ..) = agent(&mut run);
     assert_eq!(pose.position, Vec2::new(3.5, 4.5));
     assert_eq!(run.into_results()[0].outcome, Outcome::Crash);
+}
+
+#[test]
+fn an_unknown_driver_and_an_episode_that_cannot_start_are_errors() {
+    let err = EvalRun::new(spec("nobody", 1)).err().expect("an unknown driver is refused").to_string();
+    assert!(err.contains("nobody") && err.contains("expert") && err.contains("oracle"), "{err}");
+    // A winding map too small for the generator: the first episode cannot start, and the run says
+    // which and why instead of waiting for it.
+    let mut preset = Preset::paper();
+    preset.world.width = 16;
+    preset.world.height = 16;
+    let suite = resolve_suite("random", &preset).unwrap();
+    let spec = RunSpec { preset, suite, seed: 0, episodes: vec![0, 1], envs: 2, driver: "expert".into() };
+    let err = match EvalRun::new(spec) {
+        Ok(run) => run.run(|_| {}).unwrap_err(),
+        Err(e) => e,
+    };
+    let err = err.to_string();
+    assert!(err.contains("suite `random`") && err.contains("cannot start"), "{err}");
 }

@@ -167,18 +167,19 @@ fn batched_decisions_equal_per_agent_predictions() {
     let mut preset = Preset::paper();
     preset.episode.max_steps = 30;
     let suite = cavenav_runs::suites::resolve_suite("random", &preset).unwrap();
-    let spec = RunSpec { preset: preset.clone(), suite, seed: 3, episodes: (0..6).collect(), envs: 6, driver: Driver::Policy };
+    let spec = RunSpec { preset: preset.clone(), suite, seed: 3, episodes: (0..6).collect(), envs: 6, driver: "policy".into() };
     let model = PolicyModel::new(net.clone(), &preset).unwrap();
     let mut run = EvalRun::with_plugins(spec, |app| {
         app.insert_resource(model);
         app.add_plugins(PolicyDriverPlugin::default());
         app.init_resource::<Decisions>();
         app.add_systems(SimTick, copy_decisions.in_set(TickSystems::Record));
-    });
+    })
+    .unwrap();
     let mut seen = std::collections::BTreeSet::new();
     for tick in 0..12 {
         // Each tick: six agents sense, one batched forward pass decides for all of them.
-        run.tick();
+        run.tick().unwrap();
         let decisions = &run.app_mut().world().resource::<Decisions>().0;
         assert_eq!(decisions.len(), 6, "tick {tick}: every episode is still running");
         for (slot, lidar, camera, action) in decisions {

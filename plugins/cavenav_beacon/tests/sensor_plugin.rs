@@ -6,7 +6,7 @@ use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_runs::{EvalRun, RunSpec};
 use cavenav_beacon::{BeaconPlugin, OVERLAY_RGB};
-use cavenav_core::{Action, Agent, Driver, FeatureValue, ObservationFeatures, Preset};
+use cavenav_core::{Action, Agent, FeatureValue, ObservationFeatures, Preset};
 use cavenav_policy::{Checkpoint, InputRows, ModelConfig, PolicyDriverPlugin, PolicyModel, PolicyNet};
 use cavenav_recorder::{Dataset, DatasetInfo, DatasetWriter, Recorder, RecorderPlugin};
 
@@ -33,14 +33,14 @@ fn features_with_beacon(preset: &Preset) -> ObservationFeatures {
 }
 
 /// `episodes` expert episodes of `test1` (seed 3) in an App with the beacon.
-fn run_spec(preset: &Preset, episodes: u64, driver: Driver) -> RunSpec {
+fn run_spec(preset: &Preset, episodes: u64, driver: &str) -> RunSpec {
     RunSpec {
         preset: preset.clone(),
         suite: cavenav_runs::suites::resolve_suite("test1", preset).unwrap(),
         seed: 3,
         episodes: (0..episodes).collect(),
         envs: 2,
-        driver,
+        driver: driver.into(),
     }
 }
 
@@ -61,11 +61,12 @@ fn beacon_readings_reach_the_dataset_the_policy_input_and_the_frame_dump() {
     let recorder = RecorderPlugin::new(DatasetWriter::create_or_append(dir.path(), &info).unwrap())
         .unwrap()
         .recording_all_agents();
-    let mut run = EvalRun::with_plugins(run_spec(&preset, 2, Driver::Expert), |app| {
+    let mut run = EvalRun::with_plugins(run_spec(&preset, 2, "expert"), |app| {
         app.add_plugins((BeaconPlugin::default(), recorder));
-    });
+    })
+    .unwrap();
     while !run.is_done() {
-        run.tick();
+        run.tick().unwrap();
     }
     run.app_mut().world_mut().resource_mut::<Recorder>().finish().unwrap();
 
@@ -99,19 +100,20 @@ fn beacon_readings_reach_the_dataset_the_policy_input_and_the_frame_dump() {
 
     // The policy driver reads the same values from the live agents: after a tick, each
     // agent's action is the network's choice on its sensed camera, LiDAR and beacon.
-    let mut run = EvalRun::with_plugins(run_spec(&preset, 2, Driver::Policy), |app| {
+    let mut run = EvalRun::with_plugins(run_spec(&preset, 2, "policy"), |app| {
         app.add_plugins(BeaconPlugin::default());
         let features = ObservationFeatures::init(app.world_mut());
         let model = PolicyModel::for_features(net.clone(), &features, &preset).unwrap();
         app.insert_resource(model);
         app.add_plugins(PolicyDriverPlugin::default());
-    });
+    })
+    .unwrap();
     let agents: Vec<Entity> = {
         let world = run.app_mut().world_mut();
         world.query_filtered::<Entity, With<Agent>>().iter(world).collect()
     };
     let before: Vec<Action> = agents.iter().map(|&a| *run.app_mut().world().get::<Action>(a).unwrap()).collect();
-    run.tick();
+    run.tick().unwrap();
     let world = run.app_mut().world();
     let features = world.resource::<ObservationFeatures>();
     for (&agent, &previous) in agents.iter().zip(&before) {
@@ -130,8 +132,8 @@ fn beacon_readings_reach_the_dataset_the_policy_input_and_the_frame_dump() {
     let dump = |world: &World, agent| cavenav_runs::draw::agent_top_down(world, agent, &[], &preset, 8).unwrap();
     let beacon_pixels = |img: &image::RgbImage| img.pixels().filter(|p| p.0 == OVERLAY_RGB).count();
     assert!(beacon_pixels(&dump(world, agents[0])) > 100);
-    let mut plain = EvalRun::new(run_spec(&preset, 1, Driver::Expert));
-    plain.tick();
+    let mut plain = EvalRun::new(run_spec(&preset, 1, "expert")).unwrap();
+    plain.tick().unwrap();
     let world = plain.app_mut().world_mut();
     let agent = world.query_filtered::<Entity, With<Agent>>().iter(world).next().unwrap();
     assert_eq!(beacon_pixels(&dump(world, agent)), 0);
@@ -149,7 +151,7 @@ fn without_the_plugin_a_model_that_reads_the_beacon_fails_to_load_by_name() {
     // The CLI's check (the preset's built-in sensors), and an App without the plugin.
     let err = PolicyModel::new(net.clone(), &preset).unwrap_err().to_string();
     assert!(err.contains("`beacon`") && err.contains("camera, lidar") && err.contains("plugin"), "{err}");
-    let mut run = EvalRun::new(run_spec(&preset, 1, Driver::Policy));
+    let mut run = EvalRun::new(run_spec(&preset, 1, "expert")).unwrap();
     let features = ObservationFeatures::init(run.app_mut().world_mut());
     let err = PolicyModel::for_features(net.clone(), &features, &preset).unwrap_err().to_string();
     assert!(err.contains("reads the observation feature `beacon`, which no sensor of this App provides"), "{err}");

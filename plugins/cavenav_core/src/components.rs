@@ -84,32 +84,6 @@ impl Action {
     }
 }
 
-/// Who chooses the agent's [`Action`]. Exactly one driver system acts on each variant.
-#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Driver {
-    /// The scripted expert: sees only the agent's own sensors.
-    Expert,
-    /// The planner that knows the whole map and goal: the ceiling.
-    Oracle,
-    /// A learnt policy.
-    Policy,
-    /// A person, through a gamepad or keyboard.
-    Teleop,
-}
-
-impl Driver {
-    /// Lowercase name, as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Driver::Expert => "expert",
-            Driver::Oracle => "oracle",
-            Driver::Policy => "policy",
-            Driver::Teleop => "teleop",
-        }
-    }
-}
-
 /// The latest LiDAR scan: one range per ray, in cells, index 0 leftmost.
 #[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct Lidar {

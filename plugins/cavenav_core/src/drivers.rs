@@ -36,6 +36,21 @@ impl SensorReadback {
     }
 }
 
+impl SensorReadback {
+    /// What the observation features read: the built-in `camera` and `lidar` features read
+    /// those components; a feature of another name may read either (its extractor is opaque),
+    /// so it counts as both.
+    pub fn of_features(features: &crate::ObservationFeatures) -> Self {
+        features.specs().fold(Self::NONE, |read, spec| {
+            read | match spec.name.as_str() {
+                "camera" => Self::CAMERA,
+                "lidar" => Self::LIDAR,
+                _ => Self::BOTH,
+            }
+        })
+    }
+}
+
 impl std::ops::BitOr for SensorReadback {
     type Output = Self;
 

@@ -6,6 +6,7 @@
 //! it (and on `bevy_ecs`/`bevy_app`) and nothing else.
 
 mod components;
+mod drivers;
 mod features;
 mod map;
 mod messages;
@@ -16,6 +17,7 @@ mod sensor;
 mod settings;
 
 pub use components::*;
+pub use drivers::{set_driver, Driver, DriverAppExt, DriverEntry, Drivers, SensorReadback, UnknownDriver};
 pub use features::*;
 pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
@@ -30,7 +32,7 @@ pub use settings::*;
 /// The usual imports for writing a cavenav plugin.
 pub mod prelude {
     pub use crate::{
-        Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, Environment, Episode,
+        Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, DriverAppExt, Environment, Episode,
         EpisodeEnded, FeatureKind, FeatureSpec, FeatureValue, Goal, InEnv, Lidar, ObservationFeatures,
         OverlayCanvas, Outcome, Pose, Preset, SensorAppExt, SimTick, TickSystems, Dtype,
     };

@@ -40,7 +40,7 @@
 
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Camera, Driver, Episode, EpisodeStatus, Explore, InEnv, Lidar, Opening, Preset,
+    Action, Agent, Camera, Episode, EpisodeStatus, Explore, InEnv, Lidar, Opening, Preset,
     WallSide,
 };
 use glam::Vec2;
@@ -452,21 +452,23 @@ fn explore_wall(
     }
 }
 
-/// Writes the expert's action for every agent with [`Driver::Expert`] in a running episode.
+/// Marks the agents the scripted expert drives (driver `expert`).
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub struct ExpertDriven;
+
+/// Writes the expert's action for every agent it drives ([`ExpertDriven`]) in a running
+/// episode.
 #[allow(clippy::type_complexity)]
 pub fn decide_expert(
     preset: Res<Preset>,
-    mut agents: Query<(&InEnv, &Driver, &Lidar, &Camera, &mut Action), With<Agent>>,
+    mut agents: Query<(&InEnv, &Lidar, &Camera, &mut Action), (With<Agent>, With<ExpertDriven>)>,
     episodes: Query<&Episode>,
 ) {
     let preset = &*preset;
     let mut work: Vec<_> = agents
         .iter_mut()
-        .filter(|(in_env, driver, ..)| {
-            **driver == Driver::Expert
-                && episodes.get(in_env.0).is_ok_and(|e| e.status == EpisodeStatus::Running)
-        })
-        .map(|(_, _, lidar, camera, action)| (lidar, camera, action))
+        .filter(|(in_env, ..)| episodes.get(in_env.0).is_ok_and(|e| e.status == EpisodeStatus::Running))
+        .map(|(_, lidar, camera, action)| (lidar, camera, action))
         .collect();
     work.par_iter_mut().for_each_init(Perception::default, |scratch, (lidar, camera, action)| {
         let next = expert_action(lidar, camera, preset, **action, scratch);

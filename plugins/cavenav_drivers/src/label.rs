@@ -14,20 +14,24 @@ use crate::{expert_action, Perception};
 /// scripted expert would take in the agent's state, whoever drives it. With a recorder whose
 /// dataset has expert labels, this turns a policy's rollouts into DAgger data.
 ///
-/// Systems, in [`SimTick`]:
-/// - [`label_expert`] in [`TickSystems::Label`]: after the sensors, before any driver, so the
-///   expert reads this tick's LiDAR and camera and the action applied last tick, exactly as it
-///   does when it drives.
+/// Systems, in [`SimTick`], in [`LabelSystems`] (inside [`TickSystems::Label`]):
+/// - [`label_expert`]: after the sensors, before any driver, so the expert reads this tick's
+///   LiDAR and camera and the action applied last tick, exactly as it does when it drives.
 ///
 /// An observer inserts `ExpertLabel` on every entity that gets an [`Agent`].
 pub struct ExpertLabelsPlugin;
+
+/// The system set of [`ExpertLabelsPlugin`], inside [`TickSystems::Label`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct LabelSystems;
 
 impl Plugin for ExpertLabelsPlugin {
     fn build(&self, app: &mut App) {
         app.add_observer(|add: On<Add<Agent>>, mut commands: Commands| {
             commands.entity(add.entity).insert(ExpertLabel::default());
         });
-        app.add_systems(SimTick, label_expert.in_set(TickSystems::Label));
+        app.configure_sets(SimTick, LabelSystems.in_set(TickSystems::Label));
+        app.add_systems(SimTick, label_expert.in_set(LabelSystems));
     }
 }
 
@@ -55,7 +59,7 @@ pub fn label_expert(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cavenav_core::{CorePlugin, Driver, Environment};
+    use cavenav_core::{CorePlugin, Environment};
 
     /// A scan with a wall close on the left and open space elsewhere, so that the expert's
     /// choice is not always the same, and a grey camera image.
@@ -79,7 +83,7 @@ mod tests {
             .iter()
             .map(|&(wall, previous)| {
                 let (lidar, camera) = sensors(&preset, wall);
-                app.world_mut().spawn((Agent, InEnv(env), Driver::Teleop, previous, lidar, camera)).id()
+                app.world_mut().spawn((Agent, InEnv(env), previous, lidar, camera)).id()
             })
             .collect();
         app.world_mut().run_schedule(SimTick);

@@ -1,63 +1,75 @@
 #![doc = include_str!("../README.md")]
 
-mod geometry;
-mod oracle;
-mod plan;
 mod expert;
+mod geometry;
+mod guard;
 mod label;
 mod noise;
+mod oracle;
+mod plan;
 
 #[cfg(test)]
 mod test_maps;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use cavenav_core::{SimTick, TickSystems};
+use cavenav_core::{DriverAppExt, SensorReadback, SimTick, TickSystems};
 
-pub use expert::{contact_guard, decide_expert, expert_action, free_length, perceive, GoalSighting, Perception};
-pub use label::{label_expert, ExpertLabelsPlugin};
-pub use noise::{perturb_actions, DemoNoise, DemoNoisePlugin};
+pub use expert::{
+    contact_guard, decide_expert, expert_action, free_length, perceive, ExpertDriven, GoalSighting, Perception,
+};
 pub use geometry::{disk_is_clear, swept_disk_is_clear, wall_distance};
-pub use oracle::{decide_oracle, oracle_action, OracleConfig, OraclePlan};
+pub use guard::{guard_contacts, ContactGuard, ContactGuardPlugin, GuardSystems};
+pub use label::{label_expert, ExpertLabelsPlugin, LabelSystems};
+pub use noise::{perturb_actions, DemoNoise, DemoNoisePlugin, NoiseSystems};
+pub use oracle::{decide_oracle, oracle_action, OracleConfig, OracleDriven, OraclePlan};
 pub use plan::{path_length, plan_path, PlanError, PlanSettings, MAX_LATTICE_NODES};
 
-/// Adds the drivers that pick agents' actions.
+/// The driver name of the scripted expert.
+pub const EXPERT: &str = "expert";
+/// The driver name of the oracle.
+pub const ORACLE: &str = "oracle";
+
+/// The system set of [`DriversPlugin`], inside [`TickSystems::Decide`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct DriverSystems;
+
+/// Adds the scripted drivers: the expert (driver [`EXPERT`], marker [`ExpertDriven`]; it reads
+/// both sensors) and the oracle (driver [`ORACLE`], marker [`OracleDriven`]; it reads neither,
+/// planning on the map).
 ///
 /// Resources: [`OracleConfig`] (its default, unless one is already present).
 ///
-/// Systems, in [`SimTick`], inside [`TickSystems::Decide`]:
-/// - [`decide_expert`]: writes the `Action` of every agent with `Driver::Expert` whose episode
-///   is running, from its own LiDAR and camera only.
-/// - [`decide_oracle`]: writes the `Action` of every agent with `Driver::Oracle` whose episode
-///   is running, planning one [`OraclePlan`] per episode.
+/// Systems, in [`SimTick`], in [`DriverSystems`]:
+/// - [`decide_expert`]: writes the `Action` of every expert agent whose episode is running,
+///   from its own LiDAR and camera only.
+/// - [`decide_oracle`]: writes the `Action` of every oracle agent whose episode is running,
+///   planning one [`OraclePlan`] per episode.
 pub struct DriversPlugin;
 
 impl Plugin for DriversPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<OracleConfig>();
-        app.add_systems(
-            SimTick,
-            (
-                decide_oracle,
-                decide_expert,
-            )
-                .in_set(TickSystems::Decide),
-        );
+        app.add_driver::<ExpertDriven>(EXPERT, SensorReadback::BOTH);
+        app.add_driver::<OracleDriven>(ORACLE, SensorReadback::NONE);
+        app.configure_sets(SimTick, DriverSystems.in_set(TickSystems::Decide));
+        app.add_systems(SimTick, (decide_oracle, decide_expert).in_set(DriverSystems));
     }
 }
 
 /// The usual imports for using the drivers.
 pub mod prelude {
-    pub use crate::{oracle_action, plan_path, DriversPlugin, ExpertLabelsPlugin, OracleConfig, OraclePlan, PlanError};
+    pub use crate::{
+        oracle_action, plan_path, ContactGuardPlugin, DriversPlugin, ExpertLabelsPlugin, OracleConfig, OraclePlan,
+        PlanError,
+    };
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::test_maps;
-    use cavenav_core::{
-        Action, Agent, CorePlugin, Driver, Environment, Episode, EpisodeStatus, InEnv, Pose, Preset,
-    };
+    use cavenav_core::{Action, Agent, CorePlugin, Environment, Episode, EpisodeStatus, InEnv, Pose, Preset};
 
     /// Applies the action to the pose like the physics plugin would (kinematics only).
     fn move_agents(preset: Res<Preset>, mut agents: Query<(&Action, &mut Pose)>) {
@@ -81,11 +93,14 @@ mod tests {
         app
     }
 
-    fn spawn_env(app: &mut App, slot: u32, map: cavenav_core::CaveMap, driver: Driver) -> (Entity, Entity) {
+    fn spawn_env(app: &mut App, slot: u32, map: cavenav_core::CaveMap, driver: &str) -> (Entity, Entity) {
         let pose = Pose { position: map.start, heading_deg: map.start_heading_deg };
         let episode = Episode { index: 0, seed: 7, max_steps: 2000, status: EpisodeStatus::Running, ..Default::default() };
         let env = app.world_mut().spawn((Environment { slot }, map, episode)).id();
-        let agent = app.world_mut().spawn((Agent, InEnv(env), pose, Action::Forward, driver)).id();
+        let agent = app.world_mut().spawn((Agent, InEnv(env), pose, Action::Forward)).id();
+        if driver != "none" {
+            cavenav_core::set_driver(app.world_mut(), agent, driver).unwrap();
+        }
         (env, agent)
     }
 
@@ -97,7 +112,7 @@ mod tests {
     fn oracle_agents_follow_the_pure_controller() {
         let mut app = test_app();
         let map = test_maps::l_bend();
-        let (_, agent) = spawn_env(&mut app, 0, map.clone(), Driver::Oracle);
+        let (_, agent) = spawn_env(&mut app, 0, map.clone(), ORACLE);
         let settings = Preset::paper().agent;
         let mut shadow = OraclePlan::plan(&map, map.start, &settings, &OracleConfig::default());
         let mut pose = Pose { position: map.start, heading_deg: map.start_heading_deg };
@@ -117,8 +132,8 @@ mod tests {
     #[test]
     fn other_drivers_and_idle_envs_are_left_alone() {
         let mut app = test_app();
-        let (_, teleop) = spawn_env(&mut app, 0, test_maps::corridor(), Driver::Teleop);
-        let (idle_env, idle) = spawn_env(&mut app, 1, test_maps::corridor(), Driver::Oracle);
+        let (_, teleop) = spawn_env(&mut app, 0, test_maps::corridor(), "none");
+        let (idle_env, idle) = spawn_env(&mut app, 1, test_maps::corridor(), ORACLE);
         app.world_mut().get_mut::<Episode>(idle_env).unwrap().status = EpisodeStatus::Ended;
         app.world_mut().get_mut::<Action>(idle).unwrap().clone_from(&Action::Left);
         tick(&mut app);
@@ -131,7 +146,7 @@ mod tests {
     #[test]
     fn a_new_episode_or_map_replans() {
         let mut app = test_app();
-        let (env, agent) = spawn_env(&mut app, 0, test_maps::corridor(), Driver::Oracle);
+        let (env, agent) = spawn_env(&mut app, 0, test_maps::corridor(), ORACLE);
         tick(&mut app);
         let first = app.world().get::<OraclePlan>(agent).unwrap().clone();
         assert_eq!(first.failure, None);
@@ -169,7 +184,7 @@ mod tests {
             pool.install(|| {
                 let mut app = test_app();
                 let agents: Vec<Entity> = (0..12)
-                    .map(|s| spawn_env(&mut app, s as u32, test_maps::winding(s), Driver::Oracle).1)
+                    .map(|s| spawn_env(&mut app, s as u32, test_maps::winding(s), ORACLE).1)
                     .collect();
                 let mut trace = Vec::new();
                 for _ in 0..200 {

@@ -37,16 +37,21 @@ impl DemoNoise {
     }
 }
 
-/// Adds [`DemoNoise`] (this plugin's value) and [`perturb_actions`] in
-/// [`TickSystems::Perturb`], after every driver and before the recorder: the recorded `action`
-/// is the one applied. Pair it with [`crate::ExpertLabelsPlugin`] so the data say what the
-/// expert would have done.
+/// Adds [`DemoNoise`] (this plugin's value) and [`perturb_actions`] in [`NoiseSystems`]
+/// (inside [`TickSystems::Perturb`]), after every driver and before the recorder: the recorded
+/// `action` is the one applied. Pair it with [`crate::ExpertLabelsPlugin`] so the data say
+/// what the expert would have done.
 pub struct DemoNoisePlugin(pub DemoNoise);
+
+/// The system set of [`DemoNoisePlugin`], inside [`TickSystems::Perturb`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct NoiseSystems;
 
 impl Plugin for DemoNoisePlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(self.0);
-        app.add_systems(SimTick, perturb_actions.in_set(TickSystems::Perturb));
+        app.configure_sets(SimTick, NoiseSystems.in_set(TickSystems::Perturb));
+        app.add_systems(SimTick, perturb_actions.in_set(NoiseSystems));
     }
 }
 

@@ -30,7 +30,7 @@ use std::collections::BTreeMap;
 
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, AgentSettings, CaveMap, Driver, Environment, Episode, EpisodeStatus, InEnv, Pose,
+    Action, Agent, AgentSettings, CaveMap, Environment, Episode, EpisodeStatus, InEnv, Pose,
     Preset,
 };
 use glam::Vec2;
@@ -299,7 +299,11 @@ pub fn oracle_action(plan: &mut OraclePlan, pose: &Pose, s: &AgentSettings) -> A
 }
 
 /// The agents [`decide_oracle`] reads and writes.
-type AgentItem<'a> = (Entity, &'a InEnv, &'a Pose, &'a Driver, &'a mut Action, Option<&'a mut OraclePlan>);
+type AgentItem<'a> = (Entity, &'a InEnv, &'a Pose, &'a mut Action, Option<&'a mut OraclePlan>);
+
+/// Marks the agents the oracle drives (driver `oracle`).
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub struct OracleDriven;
 
 /// What an agent's environment looks like this tick.
 struct EnvView<'w> {
@@ -348,7 +352,7 @@ impl Job<'_, '_> {
     }
 }
 
-/// Writes the [`Action`] of every agent driven by [`Driver::Oracle`] whose environment is
+/// Writes the [`Action`] of every agent the oracle drives ([`OracleDriven`]) whose environment is
 /// running, planning (in parallel, one plan per episode) where its [`OraclePlan`] is missing
 /// or stale. Agents are processed in parallel; each result depends on its agent alone, so the
 /// output does not depend on the thread count. A failed plan is logged once and the agent turns
@@ -358,7 +362,7 @@ pub fn decide_oracle(
     preset: Res<Preset>,
     config: Res<OracleConfig>,
     envs: Query<(Entity, Ref<CaveMap>, &Episode), With<Environment>>,
-    mut agents: Query<AgentItem, With<Agent>>,
+    mut agents: Query<AgentItem, (With<Agent>, With<OracleDriven>)>,
 ) {
     let envs: BTreeMap<Entity, EnvView> = envs
         .iter()
@@ -369,8 +373,7 @@ pub fn decide_oracle(
         .collect();
     let mut jobs: Vec<Job> = agents
         .iter_mut()
-        .filter(|(_, _, _, driver, _, _)| **driver == Driver::Oracle)
-        .filter_map(|(entity, in_env, pose, _, action, plan)| {
+        .filter_map(|(entity, in_env, pose, action, plan)| {
             let env = envs.get(&in_env.0)?;
             (env.episode.status == EpisodeStatus::Running).then_some(Job { entity, env, pose, action, plan })
         })

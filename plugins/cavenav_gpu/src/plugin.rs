@@ -5,13 +5,10 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemParam;
 use cavenav_core::{
-    Camera, CaveMap, Driver, Environment, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, ObservationFeatures, Pose,
-    SimTick, TickSystems,
+    Camera, CaveMap, Driver, Drivers, Environment, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar,
+    ObservationFeatures, Pose, SensorReadback, SimTick, TickSystems,
 };
-use cavenav_sensors::{
-    cast_lidar_rays, prepare_sensor_tables, render_cameras, SensorBackend, SensorConsumers, SensorReadback,
-    SensorTables, SensorsPlugin,
-};
+use cavenav_sensors::{SensorBackend, SensorConsumers, SensorSystems, SensorTables, SensorsPlugin};
 use rayon::prelude::*;
 
 use crate::cast::{Readback, Want};
@@ -93,8 +90,8 @@ pub struct GpuSensorStatus {
 ///   someone consumes this tick.
 ///
 /// **Readback only where consumed.** An agent's readings come back when its
-/// [`SensorReadback`] component, its [`Driver`]'s entry in [`SensorConsumers`] (expert, policy
-/// and teleop read both sensors, the oracle neither), an [`ExpertLabel`], or the App's
+/// [`SensorReadback`] component, its [`Driver`]'s registration (expert, policy and teleop read
+/// both sensors, the oracle neither; see [`Drivers`]), an [`ExpertLabel`], or the App's
 /// [`ObservationFeatures`] (the recorder: every agent) say they are read. The batch is ordered
 /// so that those agents form two ranges (images first), and only these leave the GPU: an
 /// agent nobody reads costs its share of the dispatch and no copy, and its components are not
@@ -147,13 +144,18 @@ impl Plugin for GpuSensorsPlugin {
             SimTick,
             cast_sensors_on_gpu
                 .run_if(senses_on_gpu)
+                .in_set(GpuSensorSystems)
                 .in_set(TickSystems::Sense)
-                .after(prepare_sensor_tables)
-                .before(cast_lidar_rays)
-                .before(render_cameras),
+                .after(SensorSystems::Prepare)
+                .before(SensorSystems::Cast),
         );
     }
 }
+
+/// The system set of [`GpuSensorsPlugin`]: in [`TickSystems::Sense`], after
+/// [`SensorSystems::Prepare`] and before [`SensorSystems::Cast`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct GpuSensorSystems;
 
 /// Run condition of [`cast_sensors_on_gpu`]: true under [`SensorBackend::Gpu`].
 pub fn senses_on_gpu(backend: Option<Res<SensorBackend>>) -> bool {
@@ -199,6 +201,18 @@ type AgentItem<'w> = (
 pub struct ReadbackRules<'w> {
     rules: Res<'w, SensorConsumers>,
     features: Option<Res<'w, ObservationFeatures>>,
+    drivers: Option<Res<'w, Drivers>>,
+}
+
+impl ReadbackRules<'_> {
+    /// What the driver of an agent reads (an unregistered driver: both sensors; none: nothing).
+    fn by_driver(&self, driver: Option<&Driver>) -> SensorReadback {
+        match (driver, self.drivers.as_deref()) {
+            (None, _) => SensorReadback::NONE,
+            (Some(d), Some(drivers)) => drivers.reads(d.name()),
+            (Some(_), None) => SensorReadback::BOTH,
+        }
+    }
 }
 
 /// Casts the sensors of every agent whose environment's episode is running: one upload per
@@ -226,7 +240,7 @@ pub fn cast_sensors_on_gpu(
         .filter_map(|(env, pose, driver, declared, labelled, l, c)| {
             let (_, environment, map, episode) = envs.get(env.0).ok()?;
             (episode.status == EpisodeStatus::Running).then(|| {
-                let wanted = consumers.rules.readback(everyone, driver.copied(), labelled, declared.copied());
+                let wanted = consumers.rules.readback(everyone, consumers.by_driver(driver), labelled, declared.copied());
                 let (l, c) = (l.filter(|_| lidar.is_some()), c.filter(|_| camera.is_some()));
                 Work {
                     agent: AgentPose { map: environment.slot, pose: *pose },
@@ -353,7 +367,7 @@ mod tests {
         let episode = Episode { status: EpisodeStatus::Running, ..Default::default() };
         let env = app.world_mut().spawn((Environment { slot: 0 }, map.clone(), episode)).id();
         let pose = Pose { position: glam::Vec2::new(10.5, 10.5), heading_deg: 0.0 };
-        let components = (Agent, InEnv(env), pose, Driver::Expert, Lidar::default(), Camera::default());
+        let components = (Agent, InEnv(env), pose, SensorReadback::BOTH, Lidar::default(), Camera::default());
         let agent = app.world_mut().spawn(components).id();
         (app, map, agent, pose)
     }

@@ -6,11 +6,18 @@ mod common;
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Agent, Camera, CaveMap, Driver, Environment, Episode, EpisodeStatus, InEnv, Lidar, ObservationFeatures, Pose,
-    Preset, SimTick, TickSystems,
+    set_driver, Agent, Camera, CaveMap, DriverAppExt, Environment, Episode, EpisodeStatus, InEnv, Lidar,
+    ObservationFeatures, Pose, Preset, SimTick, TickSystems,
 };
 use cavenav_gpu::{GpuSensorStatus, GpuSensors, GpuSensorsPlugin, SensorChoice};
-use cavenav_sensors::{render_cameras, SensorConsumers, SensorReadback, SensorsPlugin};
+use cavenav_sensors::{SensorConsumers, SensorReadback, SensorSystems, SensorsPlugin};
+
+/// Stand-ins for the scripted drivers: `reader` reads both sensors (as the expert), `planner`
+/// neither (as the oracle).
+#[derive(Component, Default)]
+struct Reader;
+#[derive(Component, Default)]
+struct Planner;
 use common::{gpu_or_skip, pillar_map, Poses};
 use glam::UVec2;
 
@@ -18,6 +25,8 @@ use glam::UVec2;
 fn test_app(gpu: Option<GpuSensors>) -> App {
     let mut app = App::new();
     app.add_plugins(SensorsPlugin);
+    app.add_driver::<Reader>("reader", SensorReadback::BOTH);
+    app.add_driver::<Planner>("planner", SensorReadback::NONE);
     if let Some(gpu) = gpu {
         app.insert_resource(gpu);
         app.add_plugins(GpuSensorsPlugin { choice: SensorChoice::Gpu });
@@ -25,8 +34,8 @@ fn test_app(gpu: Option<GpuSensors>) -> App {
     app
 }
 
-/// Three environments on the pillar map (the third idle) with four expert-driven agents each
-/// (the expert reads both sensors).
+/// Three environments on the pillar map (the third idle) with four agents each, driven by a
+/// driver that reads both sensors.
 fn populate(app: &mut App) -> Vec<Entity> {
     let map = pillar_map();
     let mut poses = Poses::new(5);
@@ -37,8 +46,10 @@ fn populate(app: &mut App) -> Vec<Entity> {
         let env = app.world_mut().spawn((Environment { slot }, map.clone(), episode)).id();
         for _ in 0..4 {
             let pose = poses.pose(&map);
-            let components = (Agent, InEnv(env), pose, Driver::Expert, Lidar::default(), Camera::default());
-            agents.push(app.world_mut().spawn(components).id());
+            let components = (Agent, InEnv(env), pose, Lidar::default(), Camera::default());
+            let agent = app.world_mut().spawn(components).id();
+            set_driver(app.world_mut(), agent, "reader").unwrap();
+            agents.push(agent);
         }
     }
     agents
@@ -96,7 +107,7 @@ fn the_cpu_systems_are_replaced_and_later_systems_see_gpu_readings() {
     let with_reader = |gpu: Option<GpuSensors>| {
         let mut app = test_app(gpu);
         app.init_resource::<Seen>();
-        app.add_systems(SimTick, count_images.in_set(TickSystems::Sense).after(render_cameras));
+        app.add_systems(SimTick, count_images.in_set(TickSystems::Sense).after(SensorSystems::Cast));
         populate(&mut app);
         tick(&mut app);
         app
@@ -155,7 +166,7 @@ fn settings_the_gpu_cannot_render_fall_back_to_the_cpu() {
 }
 
 /// One running environment on the pillar map with one agent per `(driver, declared readback)`.
-fn consumers_app(app: &mut App, agents: &[(Option<Driver>, Option<SensorReadback>)]) -> Vec<Entity> {
+fn consumers_app(app: &mut App, agents: &[(Option<&str>, Option<SensorReadback>)]) -> Vec<Entity> {
     let map = pillar_map();
     let mut poses = Poses::new(9);
     let episode = Episode { status: EpisodeStatus::Running, max_steps: 2000, ..Default::default() };
@@ -164,13 +175,14 @@ fn consumers_app(app: &mut App, agents: &[(Option<Driver>, Option<SensorReadback
         .iter()
         .map(|(driver, declared)| {
             let mut agent = app.world_mut().spawn((Agent, InEnv(env), poses.pose(&map), Lidar::default(), Camera::default()));
-            if let Some(d) = driver {
-                agent.insert(*d);
-            }
             if let Some(r) = declared {
                 agent.insert(*r);
             }
-            agent.id()
+            let agent = agent.id();
+            if let Some(d) = driver {
+                set_driver(app.world_mut(), agent, d).unwrap();
+            }
+            agent
         })
         .collect()
 }
@@ -179,12 +191,12 @@ fn consumers_app(app: &mut App, agents: &[(Option<Driver>, Option<SensorReadback
 fn only_consumed_readings_are_read_back_and_they_are_the_cpus() {
     let Some(gpu) = gpu_or_skip("only_consumed_readings_are_read_back_and_they_are_the_cpus") else { return };
     let kinds = [
-        // 0: nobody reads it; 1: a LiDAR reader declared itself; 2: the expert reads both;
-        // 3: a viewer of the oracle's camera; 4: no driver, no consumer.
-        (Some(Driver::Oracle), None),
+        // 0: nobody reads it; 1: a LiDAR reader declared itself; 2: the driver reads both;
+        // 3: a viewer of the planner's camera; 4: no driver, no consumer.
+        (Some("planner"), None),
         (None, Some(SensorReadback::LIDAR)),
-        (Some(Driver::Expert), None),
-        (Some(Driver::Oracle), Some(SensorReadback::CAMERA)),
+        (Some("reader"), None),
+        (Some("planner"), Some(SensorReadback::CAMERA)),
         (None, None),
     ];
     let (mut on_gpu, mut on_cpu) = (test_app(Some(gpu)), test_app(None));
@@ -197,7 +209,7 @@ fn only_consumed_readings_are_read_back_and_they_are_the_cpus() {
     assert_eq!(gpu[0], none, "the unread oracle agent got no readback");
     assert_eq!(gpu[4], none, "the agent without consumers got no readback");
     assert_eq!(gpu[1], (cpu[1].0.clone(), Camera::default()), "only the LiDAR came back");
-    assert_eq!(gpu[2], cpu[2], "the expert's agent got exactly the CPU's readings");
+    assert_eq!(gpu[2], cpu[2], "the reader's agent got exactly the CPU's readings");
     assert_eq!(gpu[3], (Lidar::default(), cpu[3].1.clone()), "only the camera came back");
     let status = on_gpu.world().resource::<GpuSensorStatus>();
     assert_eq!((status.gpu_ticks, status.read_back), (1, (2, 2)));
@@ -217,7 +229,7 @@ fn only_consumed_readings_are_read_back_and_they_are_the_cpus() {
 fn a_tick_nobody_reads_dispatches_nothing() {
     let Some(gpu) = gpu_or_skip("a_tick_nobody_reads_dispatches_nothing") else { return };
     let mut app = test_app(Some(gpu));
-    let agents = consumers_app(&mut app, &[(Some(Driver::Oracle), None), (None, None)]);
+    let agents = consumers_app(&mut app, &[(Some("planner"), None), (None, None)]);
     tick(&mut app);
     let status = app.world().resource::<GpuSensorStatus>();
     assert_eq!((status.gpu_ticks, status.unread_ticks, status.read_back), (0, 1, (0, 0)));
@@ -229,7 +241,7 @@ fn app_wide_consumers_read_every_agent() {
     if gpu_or_skip("app_wide_consumers_read_every_agent").is_none() {
         return;
     }
-    let kinds = [(Some(Driver::Oracle), None), (None, None)];
+    let kinds = [(Some("planner"), None), (None, None)];
     // A recorder's observation features (camera and LiDAR) make every agent read, and so does
     // a frame dump declaring `every_agent`.
     let setups: [fn(&mut App); 2] = [

@@ -1,5 +1,5 @@
-//! The autonomous mode: a trained [`PolicyNet`] picks the action of every agent whose
-//! [`Driver`] is [`Driver::Policy`], from that agent's own observation features: the ones the
+//! The autonomous mode: a trained [`PolicyNet`] picks the action of every agent it drives
+//! (driver [`POLICY`], marker [`PolicyDriven`]), from that agent's own observation features: the ones the
 //! model's config names in its `inputs` (the paper's camera image and LiDAR scan by default, or
 //! any sensor plugin's), read through the App's [`ObservationFeatures`].
 //!
@@ -18,13 +18,23 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemState;
 use cavenav_core::{
-    Action, Agent, Camera, Driver, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv, Lidar,
-    ObservationFeatures, Preset, SimTick, TickSystems,
+    Action, Agent, DriverAppExt, Environment, Episode, EpisodeStatus, FeatureSpec, FeatureValue, InEnv,
+    ObservationFeatures, Preset, SensorReadback, SimTick, TickSystems,
 };
-use cavenav_drivers::{contact_guard, Perception};
 
 use crate::input::argmax;
 use crate::{ImageData, InputBatch, InputRows, PolicyError, PolicyNet};
+
+/// The driver name of a trained network.
+pub const POLICY: &str = "policy";
+
+/// Marks the agents a trained network drives (driver [`POLICY`]).
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub struct PolicyDriven;
+
+/// The system set of [`PolicyDriverPlugin`], inside [`TickSystems::Decide`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PolicySystems;
 
 /// Number of past actions the oscillation nudge looks at.
 pub const NUDGE_WINDOW: usize = 4;
@@ -72,7 +82,7 @@ impl PolicyDriverError {
     }
 }
 
-/// The network that drives agents with [`Driver::Policy`]: read-only, shared (cloning it clones
+/// The network that drives the [`PolicyDriven`] agents: read-only, shared (cloning it clones
 /// an `Arc`), so many Apps can use one loaded model.
 ///
 /// Built with [`PolicyModel::new`] (the built-in sensors of a preset) or
@@ -229,11 +239,6 @@ pub struct PolicyDriverSettings {
     /// network's behaviour. Needs `episode.oscillation_window >= 4` (the history it reads is
     /// [`Episode::recent_actions`]).
     pub nudge_oscillation: bool,
-    /// Beyond the paper: the scripted expert's contact guard as a reflex under the network. A
-    /// forward step that would bring the body onto a wall, as this tick's LiDAR and camera show
-    /// it, becomes the turn away from that wall (`cavenav_drivers::contact_guard`). Off by
-    /// default: it is not the network's behaviour.
-    pub contact_guard: bool,
 }
 
 impl Default for PolicyDriverSettings {
@@ -241,7 +246,6 @@ impl Default for PolicyDriverSettings {
         Self {
             chunk_size: 64,
             nudge_oscillation: false,
-            contact_guard: false,
         }
     }
 }
@@ -251,8 +255,10 @@ impl Default for PolicyDriverSettings {
 /// Resources: [`PolicyDriverSettings`] (this plugin's `settings`), [`ObservationFeatures`]
 /// (the built-in ones, if absent).
 ///
-/// Systems, in [`SimTick`], inside [`TickSystems::Decide`]:
-/// - [`decide_policy`]: writes the `Action` of every agent with `Driver::Policy` whose episode is
+/// Registers the driver [`POLICY`] (marker [`PolicyDriven`]; it reads both sensors).
+///
+/// Systems, in [`SimTick`], in [`PolicySystems`] (inside [`TickSystems::Decide`]):
+/// - [`decide_policy`]: writes the `Action` of every [`PolicyDriven`] agent whose episode is
 ///   running: one batched forward pass per chunk of agents, the most probable action each.
 ///
 /// At `finish`, a model that does not fit the App's features is logged as an error.
@@ -266,7 +272,9 @@ impl Plugin for PolicyDriverPlugin {
     fn build(&self, app: &mut App) {
         ObservationFeatures::init(app.world_mut());
         app.insert_resource(self.settings.clone());
-        app.add_systems(SimTick, decide_policy.in_set(TickSystems::Decide));
+        app.add_driver::<PolicyDriven>(POLICY, SensorReadback::BOTH);
+        app.configure_sets(SimTick, PolicySystems.in_set(TickSystems::Decide));
+        app.add_systems(SimTick, decide_policy.in_set(PolicySystems));
     }
 
     fn finish(&self, app: &mut App) {
@@ -312,17 +320,16 @@ pub struct PolicyScratch {
     batch: Vec<Entity>,
     rows: Option<InputRows>,
     decisions: Vec<(Entity, Action)>,
-    perception: Perception,
     problem_logged: bool,
 }
 
 /// What [`decide_policy`] reads of agents and environments.
 type DecideState = SystemState<(
-    Query<'static, 'static, (Entity, &'static InEnv, &'static Driver, &'static Action), With<Agent>>,
+    Query<'static, 'static, (Entity, &'static InEnv, &'static Action), (With<Agent>, With<PolicyDriven>)>,
     Query<'static, 'static, (&'static Environment, &'static Episode)>,
 )>;
 
-/// Writes the network's most probable action for every agent with [`Driver::Policy`] whose
+/// Writes the network's most probable action for every [`PolicyDriven`] agent whose
 /// episode is running, in chunks of [`PolicyDriverSettings::chunk_size`] agents (by
 /// environment slot), one forward pass per chunk. Each agent's input is made from the
 /// features the model reads, extracted through [`ObservationFeatures`] and laid out by the
@@ -354,24 +361,23 @@ pub fn decide_policy(world: &mut World, state: &mut DecideState, mut scratch: Lo
 #[allow(clippy::type_complexity)]
 fn decide_in(
     world: &World,
-    agents: &Query<(Entity, &InEnv, &Driver, &Action), With<Agent>>,
+    agents: &Query<(Entity, &InEnv, &Action), (With<Agent>, With<PolicyDriven>)>,
     episodes: &Query<(&Environment, &Episode)>,
     scratch: &mut PolicyScratch,
 ) {
     scratch.agents.clear();
     scratch
         .agents
-        .extend(agents.iter().filter_map(|(entity, in_env, driver, _)| {
+        .extend(agents.iter().filter_map(|(entity, in_env, _)| {
             let (env, episode) = episodes.get(in_env.0).ok()?;
-            (*driver == Driver::Policy && episode.status == EpisodeStatus::Running)
-                .then_some((env.slot, entity))
+            (episode.status == EpisodeStatus::Running).then_some((env.slot, entity))
         }));
     if scratch.agents.is_empty() {
         return;
     }
     let Some(model) = world.get_resource::<PolicyModel>() else {
         log_once(&mut scratch.problem_logged, || {
-            "policy driver: agents use Driver::Policy but no PolicyModel resource is present; \
+            "policy driver: agents are policy-driven but no PolicyModel resource is present; \
              their actions are left unchanged"
                 .to_string()
         });
@@ -401,7 +407,6 @@ fn decide_in(
         }
     };
     let settings = world.get_resource::<PolicyDriverSettings>().cloned().unwrap_or_default();
-    let guard_preset = world.get_resource::<Preset>().filter(|_| settings.contact_guard);
     // Slot order: chunk composition is fixed by the plan, not by the ECS storage order.
     scratch.agents.sort_unstable();
     let rows = match &mut scratch.rows {
@@ -414,7 +419,7 @@ fn decide_in(
         rows.clear();
         scratch.batch.clear();
         for &(slot, entity) in chunk {
-            let Ok((_, _, _, previous)) = agents.get(entity) else {
+            let Ok((_, _, previous)) = agents.get(entity) else {
                 continue;
             };
             let agent = world.entity(entity);
@@ -451,20 +456,14 @@ fn decide_in(
             }
         };
         for (&entity, &predicted) in scratch.batch.iter().zip(&top) {
-            let Ok((_, in_env, _, _)) = agents.get(entity) else {
+            let Ok((_, in_env, _)) = agents.get(entity) else {
                 continue;
             };
             let nudge = settings.nudge_oscillation
                 && episodes
                     .get(in_env.0)
                     .is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
-            let mut next = if nudge { Action::Forward } else { predicted };
-            if let Some(preset) = guard_preset {
-                let agent = world.entity(entity);
-                if let (Some(lidar), Some(camera)) = (agent.get::<Lidar>(), agent.get::<Camera>()) {
-                    next = contact_guard(next, lidar, camera, preset, &mut scratch.perception);
-                }
-            }
+            let next = if nudge { Action::Forward } else { predicted };
             scratch.decisions.push((entity, next));
         }
     }
@@ -550,7 +549,7 @@ mod tests {
     }
 
     /// Spawns an environment with a running episode and its agent; returns the agent.
-    fn spawn_agent(app: &mut App, slot: u32, driver: Driver, obs: (Lidar, Camera)) -> Entity {
+    fn spawn_agent(app: &mut App, slot: u32, obs: (Lidar, Camera)) -> Entity {
         let episode = Episode {
             status: EpisodeStatus::Running,
             max_steps: 100,
@@ -559,7 +558,7 @@ mod tests {
         let env = app.world_mut().spawn((Environment { slot }, episode)).id();
         let (lidar, camera) = obs;
         app.world_mut()
-            .spawn((Agent, InEnv(env), driver, lidar, camera, Action::Left))
+            .spawn((Agent, InEnv(env), PolicyDriven, lidar, camera, Action::Left))
             .id()
     }
 
@@ -750,7 +749,7 @@ mod tests {
             // Spawned in reverse slot order: decisions must not depend on storage order.
             let agents: Vec<Entity> = (0..obs.len())
                 .rev()
-                .map(|i| spawn_agent(&mut app, i as u32, Driver::Policy, obs[i].clone()))
+                .map(|i| spawn_agent(&mut app, i as u32, obs[i].clone()))
                 .collect::<Vec<_>>()
                 .into_iter()
                 .rev()
@@ -773,11 +772,12 @@ mod tests {
         let obs = std::iter::repeat_with(|| observation(&mut rng))
             .find(|(l, c)| predict_one(&net, l, c).argmax(0) != Action::Left.label() as usize)
             .unwrap();
-        let expert = spawn_agent(&mut app, 0, Driver::Expert, obs.clone());
-        let ended = spawn_agent(&mut app, 1, Driver::Policy, obs.clone());
+        let expert = spawn_agent(&mut app, 0, obs.clone());
+        app.world_mut().entity_mut(expert).remove::<PolicyDriven>();
+        let ended = spawn_agent(&mut app, 1, obs.clone());
         let env = app.world().get::<InEnv>(ended).unwrap().0;
         app.world_mut().get_mut::<Episode>(env).unwrap().status = EpisodeStatus::Ended;
-        let running = spawn_agent(&mut app, 2, Driver::Policy, obs);
+        let running = spawn_agent(&mut app, 2, obs);
         tick(&mut app);
         assert_eq!(*app.world().get::<Action>(expert).unwrap(), Action::Left);
         assert_eq!(*app.world().get::<Action>(ended).unwrap(), Action::Left);
@@ -800,7 +800,7 @@ mod tests {
                 ..Default::default()
             };
             let mut app = test_app(&net, settings);
-            let agent = spawn_agent(&mut app, 0, Driver::Policy, obs.clone());
+            let agent = spawn_agent(&mut app, 0, obs.clone());
             let env = app.world().get::<InEnv>(agent).unwrap().0;
             // Tick 1: history left, right, left, right -> forward with the nudge.
             app.world_mut()
@@ -829,37 +829,6 @@ mod tests {
     }
 
     #[test]
-    fn the_contact_guard_turns_a_step_onto_a_wall_only_when_enabled() {
-        let net = PolicyNet::init(&small_config(), 5).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(9);
-        // The middle ray (straight ahead) sees a wall 0.05 cells beyond the body (radius 1,
-        // step 0.1), the other rays nothing within 3 cells, the image's middle row nothing; and the
-        // network says forward.
-        let obs = std::iter::repeat_with(|| {
-            let (mut lidar, mut camera) = observation(&mut rng);
-            for (i, r) in lidar.ranges.iter_mut().enumerate() {
-                *r = if i == 2 { 1.05 } else { rng.random_range(3.0f32..12.4) };
-            }
-            camera.pixels[3 * 8 * 3..4 * 8 * 3].fill(0); // the middle row, which the expert reads
-            (lidar, camera)
-        })
-        .take(1000)
-        .find(|(l, c)| predict_one(&net, l, c).argmax(0) == Action::Forward.label() as usize)
-        .expect("the network says forward to one of 1000 observations");
-        for guard in [false, true] {
-            let settings = PolicyDriverSettings {
-                contact_guard: guard,
-                ..Default::default()
-            };
-            let mut app = test_app(&net, settings);
-            let agent = spawn_agent(&mut app, 0, Driver::Policy, obs.clone());
-            tick(&mut app);
-            let expected = if guard { Action::Right } else { Action::Forward };
-            assert_eq!(*app.world().get::<Action>(agent).unwrap(), expected, "guard {guard}");
-        }
-    }
-
-    #[test]
     fn without_a_model_or_with_wrong_sensors_actions_stay() {
         let net = PolicyNet::init(&small_config(), 5).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -868,7 +837,7 @@ mod tests {
         let mut app = App::new();
         app.insert_resource(small_preset());
         app.add_plugins((CorePlugin, PolicyDriverPlugin::default()));
-        let agent = spawn_agent(&mut app, 0, Driver::Policy, (lidar.clone(), camera.clone()));
+        let agent = spawn_agent(&mut app, 0, (lidar.clone(), camera.clone()));
         tick(&mut app);
         assert_eq!(*app.world().get::<Action>(agent).unwrap(), Action::Left);
         // A camera of another size: that agent is skipped, the others still decide.
@@ -878,8 +847,8 @@ mod tests {
             height: 6,
             pixels: vec![0; 4 * 6 * 3],
         };
-        let odd = spawn_agent(&mut app, 0, Driver::Policy, (lidar.clone(), small));
-        let good = spawn_agent(&mut app, 1, Driver::Policy, (lidar.clone(), camera.clone()));
+        let odd = spawn_agent(&mut app, 0, (lidar.clone(), small));
+        let good = spawn_agent(&mut app, 1, (lidar.clone(), camera.clone()));
         tick(&mut app);
         let top = Action::from_label(predict_one(&net, &lidar, &camera).argmax(0) as u8).unwrap();
         assert_eq!(*app.world().get::<Action>(odd).unwrap(), Action::Left);
@@ -949,7 +918,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(i, r)| {
-                let agent = spawn_agent(&mut app, i as u32, Driver::Policy, obs.clone());
+                let agent = spawn_agent(&mut app, i as u32, obs.clone());
                 app.world_mut().entity_mut(agent).insert(Extra(*r));
                 agent
             })

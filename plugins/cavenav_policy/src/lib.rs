@@ -19,8 +19,8 @@ pub use config::{FlopCount, InputNormalization, InputShape, ModelConfig, PAPER_I
 pub use conv::{Activation, Conv2dSpec, ConvGeometry, Padding, Shape4, conv2d};
 pub use dense::{DenseSpec, Shape2, dense};
 pub use driver::{
-    NUDGE_WINDOW, PolicyDriverError, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel,
-    PolicyScratch, alternates_turns, check_features, check_fits, decide_policy,
+    NUDGE_WINDOW, POLICY, PolicyDriven, PolicyDriverError, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel,
+    PolicyScratch, PolicySystems, alternates_turns, check_features, check_fits, decide_policy,
 };
 pub use error::PolicyError;
 pub use input::{ImageData, InputBatch, InputLayout, InputRows, Predictions, push_previous_action};

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use cavenav_core::{Action, Driver, FeatureSpec, ObservationFeatures, Outcome, Preset};
+use cavenav_core::{Action, FeatureSpec, ObservationFeatures, Outcome, Preset};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::DatasetError;
@@ -244,8 +244,8 @@ pub struct EpisodeRecord {
     pub length: u64,
     /// How the episode ended.
     pub outcome: Outcome,
-    /// Who drove (at the episode's first recorded frame).
-    pub driver: Driver,
+    /// Who drove (at the episode's first recorded frame): the driver's registered name.
+    pub driver: String,
     /// The suite of the plan, when the App had an `EpisodePlan`.
     pub suite: Option<String>,
     /// The chunk file, relative to the dataset directory.

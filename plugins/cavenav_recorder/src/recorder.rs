@@ -12,7 +12,7 @@ use cavenav_core::{
     Action, Agent, Driver, Environment, Episode, EpisodeEnded, EpisodeStatus, ExpertLabel, FeatureValue,
     InEnv, ObservationFeatures, SimTick, TickSystems,
 };
-use cavenav_world::{start_next_episodes, EpisodePlan};
+use cavenav_world::{EpisodePlan, EpisodesSystems};
 
 use crate::sink::Sink;
 use crate::{DatasetError, DatasetInfo, DatasetWriter, EpisodeFrames, EpisodeMeta};
@@ -26,16 +26,26 @@ pub struct Recording;
 /// Resources: [`Recorder`] (owns the dataset writer, on a thread of its own), and
 /// [`ObservationFeatures`] (the built-in ones, if absent).
 ///
-/// Systems, in [`SimTick`]:
-/// - [`record_observations`] in [`TickSystems::Record`]: for every agent with [`Recording`]
+/// Systems, in [`SimTick`], in [`RecorderSystems`]:
+/// - [`record_observations`] in [`RecorderSystems::Record`] (inside [`TickSystems::Record`]): for every agent with [`Recording`]
 ///   (or every agent, see [`RecorderPlugin::recording_all_agents`]) whose episode is running,
 ///   appends the frame: each observation feature (what the driver decided from), the applied
 ///   [`Action`], the [`ExpertLabel`] if the dataset has expert labels, and the tick.
-/// - [`hand_over_ended_episodes`] in [`TickSystems::Reset`], before `start_next_episodes`:
+/// - [`hand_over_ended_episodes`] in [`RecorderSystems::HandOver`] (inside
+///   [`TickSystems::Reset`], before `cavenav_world::EpisodesSystems` starts the next episodes):
 ///   takes the frames of the episodes that ended this tick ([`EpisodeEnded`]) and queues them
 ///   for writing in plan order, whatever the number of environments.
 pub struct RecorderPlugin {
     recorder: Mutex<Option<Recorder>>,
+}
+
+/// The system sets of [`RecorderPlugin`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RecorderSystems {
+    /// Frames are copied, in [`TickSystems::Record`].
+    Record,
+    /// Ended episodes go to the writer, in [`TickSystems::Reset`] before the next ones start.
+    HandOver,
 }
 
 impl RecorderPlugin {
@@ -64,11 +74,10 @@ impl Plugin for RecorderPlugin {
             }
             None => tracing::error!("RecorderPlugin was built twice; the second build records nothing"),
         }
-        app.add_systems(SimTick, record_observations.in_set(TickSystems::Record));
-        app.add_systems(
-            SimTick,
-            hand_over_ended_episodes.in_set(TickSystems::Reset).before(start_next_episodes),
-        );
+        app.configure_sets(SimTick, RecorderSystems::Record.in_set(TickSystems::Record));
+        app.configure_sets(SimTick, RecorderSystems::HandOver.in_set(TickSystems::Reset).before(EpisodesSystems));
+        app.add_systems(SimTick, record_observations.in_set(RecorderSystems::Record));
+        app.add_systems(SimTick, hand_over_ended_episodes.in_set(RecorderSystems::HandOver));
     }
 }
 
@@ -96,7 +105,7 @@ struct AgentBuffer {
     order: u64,
     plan_index: u64,
     seed: u64,
-    driver: Driver,
+    driver: &'static str,
     frames: EpisodeFrames,
     /// Why the episode cannot be recorded, once a frame failed.
     broken: Option<String>,
@@ -228,7 +237,7 @@ impl Recorder {
                     order: u64::MAX,
                     plan_index: episode.index,
                     seed: episode.seed,
-                    driver: *driver,
+                    driver: driver.name(),
                     frames: EpisodeFrames::new(&self.info),
                     broken: None,
                 };
@@ -286,7 +295,7 @@ impl Recorder {
                     plan_index: buffer.plan_index,
                     seed: buffer.seed,
                     outcome: message.outcome,
-                    driver: buffer.driver,
+                    driver: buffer.driver.to_string(),
                     suite: suite.clone(),
                 };
                 self.ended.insert(buffer.order, (meta, buffer.frames));

@@ -1,6 +1,6 @@
 //! Small datasets for the unit tests.
 
-use cavenav_core::{Action, Driver, FeatureValue, ObservationFeatures, Outcome, Preset};
+use cavenav_core::{Action, FeatureValue, ObservationFeatures, Outcome, Preset};
 
 use crate::{DatasetInfo, EpisodeFrames, EpisodeMeta};
 
@@ -41,7 +41,7 @@ pub(crate) fn meta(plan_index: u64) -> EpisodeMeta {
         plan_index,
         seed: 1000 + plan_index,
         outcome: Outcome::Crash,
-        driver: Driver::Expert,
+        driver: "expert".into(),
         suite: Some("test".into()),
     }
 }

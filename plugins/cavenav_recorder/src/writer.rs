@@ -11,7 +11,7 @@ use std::fs::{self, File, OpenOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use cavenav_core::{Driver, Outcome};
+use cavenav_core::Outcome;
 
 use crate::info::chunk_name;
 use crate::{chunk, DatasetError, DatasetInfo, EpisodeFrames, EpisodeRecord};
@@ -32,8 +32,8 @@ pub struct EpisodeMeta {
     pub seed: u64,
     /// How it ended.
     pub outcome: Outcome,
-    /// Who drove.
-    pub driver: Driver,
+    /// Who drove: the driver's registered name.
+    pub driver: String,
     /// The plan's suite, if known.
     pub suite: Option<String>,
 }
@@ -148,7 +148,7 @@ impl DatasetWriter {
             seed: meta.seed,
             length: frames.len() as u64,
             outcome: meta.outcome,
-            driver: meta.driver,
+            driver: meta.driver.clone(),
             suite: meta.suite.clone(),
             chunk: chunk_name(self.next_episode),
         };

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cavenav_core::{Action, Driver, FeatureValue, ObservationFeatures, Outcome, Preset};
+use cavenav_core::{Action, FeatureValue, ObservationFeatures, Outcome, Preset};
 use cavenav_recorder::{Dataset, DatasetInfo, DatasetWriter, EpisodeFrames, EpisodeMeta};
 
 const CHILD_DIR: &str = "CAVENAV_RECORDER_CRASH_CHILD_DIR";
@@ -28,7 +28,7 @@ fn episode(key: u64) -> (EpisodeMeta, EpisodeFrames) {
         let values = [FeatureValue::U8(&image), FeatureValue::F32(&lidar)];
         frames.push_frame(&values, Action::ALL[t as usize % 3], None, i64::from(t)).unwrap();
     }
-    let meta = EpisodeMeta { plan_index: key, seed: key, outcome: Outcome::Timeout, driver: Driver::Expert, suite: None };
+    let meta = EpisodeMeta { plan_index: key, seed: key, outcome: Outcome::Timeout, driver: "expert".into(), suite: None };
     (meta, frames)
 }
 

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, Episode, EpisodeStatus, ExpertLabel,
-    InEnv, Lidar, ObservationFeatures, Outcome, Preset, SimTick, TickSystems,
+    Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, DriverAppExt, Episode, EpisodeStatus, ExpertLabel,
+    InEnv, Lidar, ObservationFeatures, Outcome, Preset, SensorReadback, SimTick, TickSystems,
 };
 use cavenav_judge::{EpisodeLog, JudgePlugin};
 use cavenav_recorder::{Dataset, DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, RecorderSummary, Recording};
@@ -54,6 +54,10 @@ fn lidar_at(seed: u64, t: u32) -> Vec<f32> {
 fn camera_at(seed: u64, t: u32) -> Vec<u8> {
     (0..WIDTH * HEIGHT * 3).map(|i| (seed as u8).wrapping_mul(7).wrapping_add(t as u8).wrapping_add(i as u8)).collect()
 }
+
+/// Marks the agents the test driver drives (registered under the expert's name).
+#[derive(Component, Default)]
+struct FakeDriven;
 
 /// What the test driver does seeing this LiDAR reading.
 fn decide(lidar: &[f32]) -> Action {
@@ -123,12 +127,13 @@ fn test_app(run: &Run, writer: DatasetWriter) -> App {
     app.add_plugins((CorePlugin, EpisodesPlugin, JudgePlugin, plugin));
     app.add_systems(SimTick, fake_sensors.in_set(TickSystems::Sense));
     app.add_systems(SimTick, fake_driver.in_set(TickSystems::Decide));
+    app.add_driver::<FakeDriven>("expert", SensorReadback::BOTH);
     app.add_systems(SimTick, fake_crash.in_set(TickSystems::Physics));
     app.finish();
     app.cleanup();
     let suite = Suite { name: "room".into(), source: MapSource::Fixed(room()), max_steps: 100 };
     app.insert_resource(EpisodePlan::new(suite, run.master_seed, (0..run.episodes).collect()));
-    spawn_environments(app.world_mut(), run.envs, Driver::Expert);
+    spawn_environments(app.world_mut(), run.envs, "expert").unwrap();
     app.world_mut().run_system_cached(start_next_episodes).unwrap();
     app
 }
@@ -193,7 +198,7 @@ fn recorded_frames_are_what_the_driver_saw_and_did() {
         // Written in plan order, each with its own seed and length.
         assert_eq!((record.episode_index, record.plan_index), (i as u64, i as u64));
         assert_eq!(record.length, u64::from(episode_length(record.seed)), "episode {i}");
-        assert_eq!((record.outcome, record.driver), (Outcome::Crash, Driver::Expert));
+        assert_eq!((record.outcome, record.driver.as_str()), (Outcome::Crash, "expert"));
         assert_eq!(record.suite.as_deref(), Some("room"));
 
         let frames = dataset.load_episode(i).unwrap();

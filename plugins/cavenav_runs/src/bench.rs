@@ -134,15 +134,15 @@ pub fn bench(spec: &BenchSpec, progress: &dyn Progress) -> Result<BenchReport> {
                 // Far more episodes than the run can finish: every environment stays busy.
                 episodes: (0..(n as u64 * 64).max(4096)).collect(),
                 envs: n,
-                driver: spec.driver.into(),
+                driver: spec.driver.name().to_string(),
             },
             |app| {
                 sensors::add(app, backend);
                 add_tick_profiler(app);
             },
-        );
+        )?;
         for _ in 0..(ticks / 10).max(2) {
-            run.tick();
+            run.tick()?;
         }
         let resident = resident_bytes();
         if n == 1 {
@@ -155,7 +155,7 @@ pub fn bench(spec: &BenchSpec, progress: &dyn Progress) -> Result<BenchReport> {
         *run.app_mut().world_mut().resource_mut::<TickProfile>() = TickProfile::default();
         let t0 = Instant::now();
         for tick in 0..ticks {
-            run.tick();
+            run.tick()?;
             if tick % 64 == 0 {
                 progress.update(tick + 1, None);
             }

@@ -14,13 +14,12 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use cavenav_core::{Driver, EpisodeEnded, ObservationFeatures, Outcome, Progress};
+use cavenav_core::{EpisodeEnded, ObservationFeatures, Outcome, Progress};
 use cavenav_drivers::{DemoNoise, DemoNoisePlugin, ExpertLabelsPlugin};
-use cavenav_policy::{PolicyDriverPlugin, PolicyModel};
 use cavenav_recorder::{DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, RecorderSummary};
 
 use crate::error::{bail, ensure};
-use crate::eval::{DriverChoice, Reflexes};
+use crate::eval::{DriverChoice, Policy, Reflexes};
 use crate::sim::{EvalRun, RunSpec, suite_preset};
 use crate::{Context, Result, SensorChoice, assets, sensors, suites};
 
@@ -163,16 +162,7 @@ fn run_collection(spec: &CollectSpec, progress: &dyn Progress, extend: Option<&d
     sensors::check(sensors::resolve(spec.sensors, &preset), progress)?;
     let suites = suites::resolve_suites(&spec.suites, &preset)?;
     check_noise(spec.noise)?;
-    let policy = match (&spec.model, spec.driver) {
-        (Some(path), DriverChoice::Policy) => Some(crate::eval::load_model(path, &preset, extend, progress)?),
-        (None, DriverChoice::Policy) => bail!("the policy driver needs a model (a checkpoint file)"),
-        (Some(_), _) => bail!("a model is only used when a policy drives"),
-        (None, _) => None,
-    };
-    ensure!(
-        policy.is_some() || !spec.reflexes.nudge_oscillation,
-        "the oscillation nudge is only used when a policy drives"
-    );
+    let policy = crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, extend, progress)?;
     let mut collected = Vec::new();
     for suite in suites {
         collected.push(collect_suite(spec, &preset, policy.as_ref(), suite, extend, progress)?);
@@ -180,7 +170,7 @@ fn run_collection(spec: &CollectSpec, progress: &dyn Progress, extend: Option<&d
     let dataset = cavenav_recorder::Dataset::open(&spec.out)
         .with_context(|| format!("reading back dataset {}", spec.out.display()))?;
     Ok(CollectReport {
-        driver: Driver::from(spec.driver).name().to_string(),
+        driver: spec.driver.name().to_string(),
         seed: spec.seed,
         suites: collected,
         dataset_episodes: dataset.len(),
@@ -198,7 +188,7 @@ pub(crate) fn check_noise(rate: f32) -> Result<()> {
 fn collect_suite(
     spec: &CollectSpec,
     preset: &cavenav_core::Preset,
-    policy: Option<&PolicyModel>,
+    policy: Option<&Policy>,
     suite: cavenav_world::Suite,
     extend: Option<&dyn Fn(&mut App)>,
     progress: &dyn Progress,
@@ -227,7 +217,7 @@ fn collect_suite(
         seed: spec.seed,
         episodes: (0..spec.episodes).collect(),
         envs: spec.envs,
-        driver: spec.driver.into(),
+        driver: spec.driver.name().to_string(),
     };
     let backend = sensors::resolve(spec.sensors, preset);
     let mut run = EvalRun::with_plugins(run_spec, |app| {
@@ -235,9 +225,8 @@ fn collect_suite(
         if let Some(extend) = extend {
             extend(app);
         }
-        if let Some(model) = policy {
-            app.insert_resource(model.clone());
-            app.add_plugins(PolicyDriverPlugin { settings: spec.reflexes.settings() });
+        if let Some(policy) = policy {
+            policy.add_to(app);
         }
         if let Some(noise) = noise {
             app.add_plugins(DemoNoisePlugin(noise));
@@ -246,14 +235,14 @@ fn collect_suite(
             app.add_plugins(ExpertLabelsPlugin);
         }
         app.add_plugins(plugin);
-    });
+    })?;
     if let Some(problem) = recorder(&mut run).error() {
         bail!("cannot record into {}: {problem}", spec.out.display());
     }
     progress.start(&name, spec.episodes);
     let mut ticks = 0u64;
     while !run.is_done() {
-        run.tick();
+        run.tick()?;
         ticks += 1;
         let mut status = None;
         if ticks.is_multiple_of(ERROR_POLL_TICKS) {
@@ -286,7 +275,7 @@ fn warn_about_repeats(spec: &CollectSpec, suite: &cavenav_world::Suite, progress
     let Ok(dataset) = cavenav_recorder::Dataset::open(&spec.out) else {
         return;
     };
-    let driver: Driver = spec.driver.into();
+    let driver = spec.driver.name();
     let recorded: BTreeSet<u64> = dataset
         .episodes()
         .iter()
@@ -304,7 +293,7 @@ fn warn_about_repeats(spec: &CollectSpec, suite: &cavenav_world::Suite, progress
             "{} already holds {repeats} of these {} {} episodes of suite {} (seed {}); give another seed for new ones",
             spec.out.display(),
             spec.episodes,
-            driver.name(),
+            driver,
             suite.name,
             spec.seed
         ));

@@ -1,8 +1,9 @@
 //! Monte-Carlo evaluation: a driver over suites of episodes, into an [`EvalReport`].
 
 use bevy_app::App;
-use cavenav_core::{Driver, ObservationFeatures, Preset, Progress};
-use cavenav_policy::{Checkpoint, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel};
+use cavenav_core::{ObservationFeatures, Preset, Progress};
+use cavenav_drivers::{ContactGuard, ContactGuardPlugin};
+use cavenav_policy::{Checkpoint, PolicyDriven, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -28,20 +29,34 @@ pub enum DriverChoice {
     Policy,
 }
 
-impl From<DriverChoice> for Driver {
-    fn from(d: DriverChoice) -> Self {
-        match d {
-            DriverChoice::Expert => Driver::Expert,
-            DriverChoice::Oracle => Driver::Oracle,
-            DriverChoice::Policy => Driver::Policy,
+impl DriverChoice {
+    /// Its driver name, as in reports and datasets.
+    pub fn name(self) -> &'static str {
+        match self {
+            DriverChoice::Expert => cavenav_drivers::EXPERT,
+            DriverChoice::Oracle => cavenav_drivers::ORACLE,
+            DriverChoice::Policy => cavenav_policy::POLICY,
         }
     }
 }
 
-impl DriverChoice {
-    /// Its name, as in reports.
-    pub fn name(self) -> &'static str {
-        Driver::from(self).name()
+/// A network that drives a run: the model, the policy driver, and the rules under it.
+#[derive(Clone)]
+pub(crate) struct Policy {
+    model: PolicyModel,
+    plugin: PolicyDriverPlugin,
+    contact_guard: bool,
+}
+
+impl Policy {
+    /// Adds the model, the policy driver and (when asked for) the contact guard under it.
+    pub(crate) fn add_to(&self, app: &mut App) {
+        app.insert_resource(self.model.clone());
+        app.add_plugins(self.plugin.clone());
+        if self.contact_guard {
+            app.add_plugins(ContactGuardPlugin);
+            app.register_required_components::<PolicyDriven, ContactGuard>();
+        }
     }
 }
 
@@ -70,11 +85,7 @@ impl Reflexes {
 
     /// The policy driver's settings with these rules.
     pub fn settings(self) -> PolicyDriverSettings {
-        PolicyDriverSettings {
-            nudge_oscillation: self.nudge_oscillation,
-            contact_guard: self.contact_guard,
-            ..Default::default()
-        }
+        PolicyDriverSettings { nudge_oscillation: self.nudge_oscillation, ..Default::default() }
     }
 }
 
@@ -141,10 +152,9 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
     let backend = sensors::resolve(spec.sensors, &preset);
     sensors::check(backend, progress)?;
     let suites = suites::resolve_suites(&spec.suites, &preset)?;
-    let driver: Driver = spec.driver.into();
-    let settings = spec.reflexes.settings();
+    let driver = spec.driver.name();
     let policy = policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, extend, progress)?;
-    let policy_info = spec.model.as_deref().map(|path| policy_info(path, &settings)).transpose()?;
+    let policy_info = spec.model.as_deref().map(|path| policy_info(path, spec.reflexes)).transpose()?;
     let episodes = spec.shard.unwrap_or(Shard::WHOLE).episodes(spec.episodes);
     if let Some(shard) = spec.shard {
         progress.note(&format!("shard {shard}: {} of {} episodes per suite", episodes.len(), spec.episodes));
@@ -156,32 +166,31 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
             reports.push(SuiteReport::new(&name, max_steps, Vec::new()));
             continue;
         }
-        progress.start(&format!("{} {}", driver.name(), suite.name), episodes.len() as u64);
+        progress.start(&format!("{driver} {}", suite.name), episodes.len() as u64);
         let run_spec = RunSpec {
             preset: preset.clone(),
             suite,
             seed: spec.seed,
             episodes: episodes.clone(),
             envs: spec.envs,
-            driver,
+            driver: driver.to_string(),
         };
         let run = EvalRun::with_plugins(run_spec, |app| {
             sensors::add(app, backend);
             if let Some(extend) = extend {
                 extend(app);
             }
-            if let Some((model, plugin)) = &policy {
-                app.insert_resource(model.clone());
-                app.add_plugins(plugin.clone());
+            if let Some(policy) = &policy {
+                policy.add_to(app);
             }
-        });
-        let results = run.run(|done| progress.update(done as u64, None));
+        })?;
+        let results = run.run(|done| progress.update(done as u64, None))?;
         progress.finish();
         reports.push(SuiteReport::new(&name, max_steps, results));
     }
     Ok(EvalReport {
         schema: REPORT_SCHEMA,
-        driver: driver.name().into(),
+        driver: driver.into(),
         policy: policy_info,
         preset: preset.name.clone(),
         seed: spec.seed,
@@ -192,7 +201,7 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
 }
 
 /// What the report records of the network: file name, content hash, nudge and guard.
-fn policy_info(path: &Path, settings: &PolicyDriverSettings) -> Result<PolicyInfo> {
+fn policy_info(path: &Path, reflexes: Reflexes) -> Result<PolicyInfo> {
     let bytes = std::fs::read(path).map_err(io(format!("cannot read model {}", path.display())))?;
     let hash = bytes
         .iter()
@@ -202,8 +211,8 @@ fn policy_info(path: &Path, settings: &PolicyDriverSettings) -> Result<PolicyInf
             .file_name()
             .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),
         checkpoint_fnv1a64: format!("{hash:016x}"),
-        nudge_oscillation: settings.nudge_oscillation,
-        contact_guard: settings.contact_guard,
+        nudge_oscillation: reflexes.nudge_oscillation,
+        contact_guard: reflexes.contact_guard,
     })
 }
 
@@ -216,7 +225,7 @@ pub(crate) fn policy_plugin(
     preset: &Preset,
     extend: Option<&dyn Fn(&mut App)>,
     progress: &dyn Progress,
-) -> Result<Option<(PolicyModel, PolicyDriverPlugin)>> {
+) -> Result<Option<Policy>> {
     let Some(path) = model else {
         ensure!(driver != DriverChoice::Policy, "the policy driver needs a model (a checkpoint file)");
         ensure!(!reflexes.nudge_oscillation, "the oscillation nudge is only used when a policy drives");
@@ -226,7 +235,8 @@ pub(crate) fn policy_plugin(
         bail!("a model is only used when a policy drives (the driver is {})", driver.name());
     }
     let model = load_model(path, preset, extend, progress)?;
-    Ok(Some((model, PolicyDriverPlugin { settings: reflexes.settings() })))
+    let plugin = PolicyDriverPlugin { settings: reflexes.settings() };
+    Ok(Some(Policy { model, plugin, contact_guard: reflexes.contact_guard }))
 }
 
 /// Loads a checkpoint once (the Apps of all suites share it) and checks it against the

@@ -94,7 +94,7 @@ pub fn render(spec: &RenderSpec, progress: &dyn Progress) -> Result<RenderReport
         seed: spec.seed,
         episodes: vec![spec.episode],
         envs: 1,
-        driver: spec.driver.into(),
+        driver: spec.driver.name().to_string(),
     };
     let mut run = EvalRun::with_plugins(run_spec, |app| {
         sensors::add(app, backend);
@@ -103,18 +103,17 @@ pub fn render(spec: &RenderSpec, progress: &dyn Progress) -> Result<RenderReport
             cavenav_sensors::SensorReadback::BOTH;
         // Every sensor's overlay: the built-in ones unless a plugin registered others first.
         SensorOverlays::init(app.world_mut());
-        if let Some((model, plugin)) = &policy {
-            app.insert_resource(model.clone());
-            app.add_plugins(plugin.clone());
+        if let Some(policy) = &policy {
+            policy.add_to(app);
         }
-    });
+    })?;
     let mut path = Vec::new();
     let (mut frames, mut ticks) = (0, 0);
     progress.start("render", u64::from(spec.steps));
     for step in 0..spec.steps {
         let pose = agent_pose(&mut run);
         path.push(pose.position);
-        run.tick();
+        run.tick()?;
         ticks += 1;
         if step % spec.every == 0 {
             dump_frame(&mut run, spec, &preset, pose, &path, step)?;

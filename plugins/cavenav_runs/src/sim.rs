@@ -3,7 +3,9 @@
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
-use cavenav_core::{Driver, EpisodeEnded, Preset, SimTick, TickSystems};
+use cavenav_core::{EpisodeEnded, Preset, SimTick, TickSystems};
+
+use crate::{Error, Result};
 use cavenav_judge::EpisodeLog;
 use cavenav_world::{
     spawn_environments, start_next_episodes, EpisodePlan, Generator, MapSource, Suite,
@@ -42,8 +44,9 @@ pub struct RunSpec {
     pub episodes: Vec<u64>,
     /// Environments side by side (at most one per episode is used).
     pub envs: u32,
-    /// Who drives.
-    pub driver: Driver,
+    /// Who drives: a driver name that a plugin of the App registered (`expert`, `oracle`,
+    /// `policy` with the policy driver, or your own).
+    pub driver: String,
 }
 
 /// The settings a suite's episodes run under: `preset`, except that on generated caves the
@@ -65,13 +68,14 @@ pub struct EvalRun {
 
 impl EvalRun {
     /// Builds the App, spawns the environments and starts their first episodes.
-    pub fn new(spec: RunSpec) -> Self {
+    pub fn new(spec: RunSpec) -> Result<Self> {
         Self::with_plugins(spec, |_| {})
     }
 
-    /// Like [`EvalRun::new`], letting `extend` add plugins or resources (a sensor, a recorder)
-    /// before the environments are spawned.
-    pub fn with_plugins(spec: RunSpec, extend: impl FnOnce(&mut App)) -> Self {
+    /// Like [`EvalRun::new`], letting `extend` add plugins or resources (a sensor, a recorder,
+    /// a driver) before the environments are spawned. A driver no plugin registered is an
+    /// error.
+    pub fn with_plugins(spec: RunSpec, extend: impl FnOnce(&mut App)) -> Result<Self> {
         let mut app = App::new();
         app.insert_resource(suite_preset(&spec.suite, &spec.preset));
         app.add_plugins(HeadlessPlugins);
@@ -81,11 +85,25 @@ impl EvalRun {
         let total = spec.episodes.len();
         let envs = spec.envs.max(1).min(total.max(1) as u32);
         app.insert_resource(EpisodePlan::new(spec.suite, spec.seed, spec.episodes));
-        spawn_environments(app.world_mut(), envs, spec.driver);
+        spawn_environments(app.world_mut(), envs, &spec.driver).map_err(|e| Error::Invalid(e.to_string()))?;
         app.world_mut()
             .run_system_cached(start_next_episodes)
-            .expect("start_next_episodes has no params that can fail");
-        Self { app, total, results: Vec::with_capacity(total) }
+            .map_err(|e| Error::Invalid(format!("cannot start the first episodes: {e}")))?;
+        let mut run = Self { app, total, results: Vec::with_capacity(total) };
+        run.check_starts()?;
+        Ok(run)
+    }
+
+    /// An episode that could not start is an error: its map or goal cannot be made.
+    fn check_starts(&mut self) -> Result<()> {
+        let Some(plan) = self.app.world().get_resource::<EpisodePlan>() else { return Ok(()) };
+        match plan.failed.first() {
+            None => Ok(()),
+            Some((index, seed, why)) => Err(Error::Invalid(format!(
+                "episode {index} of suite `{}` (episode seed {seed}) cannot start: {why}",
+                plan.suite.name
+            ))),
+        }
     }
 
     /// The App, to inspect or extend.
@@ -93,11 +111,13 @@ impl EvalRun {
         &mut self.app
     }
 
-    /// Runs one tick of every environment.
-    pub fn tick(&mut self) {
+    /// Runs one tick of every environment. An episode that could not start (its map cannot
+    /// be made) is an error.
+    pub fn tick(&mut self) -> Result<()> {
         self.app.world_mut().run_schedule(SimTick);
         let mut log = self.app.world_mut().resource_mut::<EpisodeLog>();
         self.results.append(&mut log.ended);
+        self.check_starts()
     }
 
     /// Episodes finished so far.
@@ -117,15 +137,15 @@ impl EvalRun {
 
     /// Ticks until every episode has ended; `progress` hears the count after each tick that
     /// finished some. Returns the results sorted by episode index.
-    pub fn run(mut self, mut progress: impl FnMut(usize)) -> Vec<EpisodeEnded> {
+    pub fn run(mut self, mut progress: impl FnMut(usize)) -> Result<Vec<EpisodeEnded>> {
         while !self.is_done() {
             let before = self.results.len();
-            self.tick();
+            self.tick()?;
             if self.results.len() != before {
                 progress(self.results.len());
             }
         }
-        self.into_results()
+        Ok(self.into_results())
     }
 
     /// The results so far, sorted by episode index.

@@ -12,9 +12,10 @@ pub use camera::{
 pub use error::SensorError;
 pub use lidar::{scan_lidar, LidarScanner, MAX_LIDAR_RAYS};
 pub use plugin::{
-    cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers, SensorReadback,
+    cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers, SensorSystems,
     SensorTables, SensorsPlugin,
 };
+pub use cavenav_core::SensorReadback;
 pub use ray::{cast_ray, cast_ray_dir, direction_deg, Face, Hit, RayHit};
 
 /// The usual imports for using the sensors.

@@ -4,8 +4,8 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Camera, CameraSettings, CaveMap, CorePlugin, Driver, Episode, EpisodeStatus, InEnv, Lidar,
-    LidarSettings, ObservationFeatures, Pose, Preset, SimTick, TickSystems,
+    Camera, CameraSettings, CaveMap, CorePlugin, Episode, EpisodeStatus, InEnv, Lidar,
+    LidarSettings, ObservationFeatures, Pose, Preset, SensorReadback, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 
@@ -40,87 +40,24 @@ pub fn senses_on_cpu(backend: Option<Res<SensorBackend>>) -> bool {
     backend.is_none_or(|b| *b == SensorBackend::Cpu)
 }
 
-/// Which of an agent's sensors someone reads after [`TickSystems::Sense`]: a consumer (a
-/// driver, the recorder, a frame dump) declares it on the agents it reads, so that a backend
-/// that computes the readings elsewhere (the GPU) copies back only these. The CPU backend
-/// writes every sensor of every running agent regardless.
+/// Who reads the sensors, beyond each agent's driver (whose reads its registration says, see
+/// `cavenav_core::DriverAppExt`) and each agent's own [`SensorReadback`] component: declared
+/// at build time by plugins (or the App) that read [`Lidar`] / [`Camera`].
 ///
-/// An agent's readback is the union of this component (when present), its [`Driver`]'s entry
-/// in [`SensorConsumers`], [`SensorConsumers::every_agent`] and what the App's
-/// [`ObservationFeatures`] read (see [`SensorConsumers::readback`]).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub struct SensorReadback {
-    /// The [`Lidar`] is read.
-    pub lidar: bool,
-    /// The [`Camera`] is read.
-    pub camera: bool,
-}
-
-impl SensorReadback {
-    /// Nothing is read.
-    pub const NONE: Self = Self { lidar: false, camera: false };
-    /// Only the LiDAR.
-    pub const LIDAR: Self = Self { lidar: true, camera: false };
-    /// Only the camera.
-    pub const CAMERA: Self = Self { lidar: false, camera: true };
-    /// Both sensors.
-    pub const BOTH: Self = Self { lidar: true, camera: true };
-
-    /// True when some sensor is read.
-    pub fn any(self) -> bool {
-        self.lidar || self.camera
-    }
-
-    /// What the observation features read: the built-in `camera` and `lidar` features read
-    /// those components; a feature of another name may read either (its extractor is opaque),
-    /// so it counts as both.
-    pub fn of_features(features: &ObservationFeatures) -> Self {
-        features.specs().fold(Self::NONE, |read, spec| {
-            read | match spec.name.as_str() {
-                "camera" => Self::CAMERA,
-                "lidar" => Self::LIDAR,
-                _ => Self::BOTH,
-            }
-        })
-    }
-}
-
-impl std::ops::BitOr for SensorReadback {
-    type Output = Self;
-
-    fn bitor(self, other: Self) -> Self {
-        Self { lidar: self.lidar || other.lidar, camera: self.camera || other.camera }
-    }
-}
-
-/// Who reads the sensors, declared at build time by plugins (or the App) that read
-/// [`Lidar`] / [`Camera`] without a [`SensorReadback`] component on each agent.
-///
-/// Defaults: the expert and the policy read both sensors of the agents they drive (the expert
-/// follows walls on the LiDAR and looks for the goal in the camera; the policy sees both),
-/// teleop too (a person watches the camera), the oracle neither (it plans on the map); an agent
-/// with an [`ExpertLabel`](cavenav_core::ExpertLabel) is read by whoever labels it (both).
+/// Defaults: nobody reads every agent; an agent with an
+/// [`ExpertLabel`](cavenav_core::ExpertLabel) is read by whoever labels it (both sensors).
 #[derive(Resource, Clone, Debug, PartialEq, Eq)]
 pub struct SensorConsumers {
     /// Read for every running agent whatever drives it: set by a consumer that reads all
     /// agents, e.g. a frame dump or a viewer.
     pub every_agent: SensorReadback,
-    /// Read by the [`Driver::Expert`] of its agents.
-    pub expert: SensorReadback,
-    /// Read by the [`Driver::Oracle`] of its agents.
-    pub oracle: SensorReadback,
-    /// Read by the [`Driver::Policy`] of its agents.
-    pub policy: SensorReadback,
-    /// Read by the [`Driver::Teleop`] of its agents.
-    pub teleop: SensorReadback,
     /// Read of agents with an [`ExpertLabel`](cavenav_core::ExpertLabel) (the labeller runs the expert on them).
     pub labelled: SensorReadback,
 }
 
 impl Default for SensorConsumers {
     fn default() -> Self {
-        use SensorReadback as R;
-        Self { every_agent: R::NONE, expert: R::BOTH, oracle: R::NONE, policy: R::BOTH, teleop: R::BOTH, labelled: R::BOTH }
+        Self { every_agent: SensorReadback::NONE, labelled: SensorReadback::BOTH }
     }
 }
 
@@ -130,32 +67,22 @@ impl SensorConsumers {
         Self { every_agent: SensorReadback::BOTH, ..Self::default() }
     }
 
-    /// What `driver` reads of the agents it drives.
-    pub fn driver(&self, driver: Driver) -> SensorReadback {
-        match driver {
-            Driver::Expert => self.expert,
-            Driver::Oracle => self.oracle,
-            Driver::Policy => self.policy,
-            Driver::Teleop => self.teleop,
-        }
-    }
-
     /// What is read of every running agent: [`Self::every_agent`] and, when the App records
     /// or extracts [`ObservationFeatures`] (the recorder may record any agent), what they read.
     pub fn every_running_agent(&self, features: Option<&ObservationFeatures>) -> SensorReadback {
         self.every_agent | features.map_or(SensorReadback::NONE, SensorReadback::of_features)
     }
 
-    /// One agent's readback: `everyone` (from [`Self::every_running_agent`]), its driver's
-    /// entry, [`Self::labelled`] if it carries an [`ExpertLabel`](cavenav_core::ExpertLabel), and its own declaration.
+    /// One agent's readback: `everyone` (from [`Self::every_running_agent`]), what its driver
+    /// reads (`Drivers::reads`), [`Self::labelled`] if it carries an
+    /// [`ExpertLabel`](cavenav_core::ExpertLabel), and its own declaration.
     pub fn readback(
         &self,
         everyone: SensorReadback,
-        driver: Option<Driver>,
+        by_driver: SensorReadback,
         labelled: bool,
         declared: Option<SensorReadback>,
     ) -> SensorReadback {
-        let by_driver = driver.map_or(SensorReadback::NONE, |d| self.driver(d));
         let by_label = if labelled { self.labelled } else { SensorReadback::NONE };
         everyone | by_driver | by_label | declared.unwrap_or_default()
     }
@@ -212,9 +139,20 @@ fn build_logged<S, T>(settings: &S, build: fn(&S) -> Result<T, SensorError>, wha
 ///   episode is running, consumed or not ([`SensorReadback`] / [`SensorConsumers`] matter only
 ///   to backends that copy readings back from elsewhere).
 ///
-/// Third-party sensors add their own systems to [`TickSystems::Sense`]; to read these sensors'
-/// output, order after [`render_cameras`] and [`cast_lidar_rays`].
+/// [`prepare_sensor_tables`] is in [`SensorSystems::Prepare`], the casts in
+/// [`SensorSystems::Cast`]. Third-party sensors add their own systems to
+/// [`TickSystems::Sense`]; to read these sensors' output, order `.after(SensorSystems::Cast)`.
 pub struct SensorsPlugin;
+
+/// The system sets of [`SensorsPlugin`], chained inside [`TickSystems::Sense`].
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SensorSystems {
+    /// The sensors' tables follow the preset.
+    Prepare,
+    /// The CPU casts fill `Lidar` and `Camera` (another backend's systems go between the two
+    /// sets).
+    Cast,
+}
 
 impl Plugin for SensorsPlugin {
     fn build(&self, app: &mut App) {
@@ -225,14 +163,14 @@ impl Plugin for SensorsPlugin {
         app.init_resource::<SensorConsumers>();
         let preset = app.world().get_resource::<Preset>().cloned().unwrap_or_default();
         app.insert_resource(SensorTables::from_preset(&preset));
+        app.configure_sets(
+            SimTick,
+            (SensorSystems::Prepare, SensorSystems::Cast).chain().in_set(TickSystems::Sense),
+        );
+        app.add_systems(SimTick, prepare_sensor_tables.in_set(SensorSystems::Prepare));
         app.add_systems(
             SimTick,
-            (
-                prepare_sensor_tables,
-                (cast_lidar_rays.run_if(senses_on_cpu), render_cameras.run_if(senses_on_cpu)),
-            )
-                .chain()
-                .in_set(TickSystems::Sense),
+            (cast_lidar_rays.run_if(senses_on_cpu), render_cameras.run_if(senses_on_cpu)).in_set(SensorSystems::Cast),
         );
     }
 }
@@ -450,16 +388,15 @@ mod tests {
     fn readback_is_the_union_of_every_declaration() {
         use SensorReadback as R;
         let consumers = SensorConsumers::default();
-        // Drivers: the expert and the policy read both, the oracle nothing.
-        assert_eq!(consumers.readback(R::NONE, Some(Driver::Expert), false, None), R::BOTH);
-        assert_eq!(consumers.readback(R::NONE, Some(Driver::Oracle), false, None), R::NONE);
-        assert_eq!(consumers.readback(R::NONE, None, false, None), R::NONE, "no driver, no consumer");
+        // A driver's own reads pass through.
+        assert_eq!(consumers.readback(R::NONE, R::BOTH, false, None), R::BOTH);
+        assert_eq!(consumers.readback(R::NONE, R::NONE, false, None), R::NONE, "no consumer, nothing read");
         // A labelled agent, an agent's own declaration, and everyone's share add up.
-        assert_eq!(consumers.readback(R::NONE, Some(Driver::Oracle), true, None), R::BOTH);
-        assert_eq!(consumers.readback(R::LIDAR, Some(Driver::Oracle), false, Some(R::CAMERA)), R::BOTH);
-        assert_eq!(consumers.readback(R::NONE, None, false, Some(R::CAMERA)), R::CAMERA);
+        assert_eq!(consumers.readback(R::NONE, R::NONE, true, None), R::BOTH);
+        assert_eq!(consumers.readback(R::LIDAR, R::NONE, false, Some(R::CAMERA)), R::BOTH);
+        assert_eq!(consumers.readback(R::NONE, R::NONE, false, Some(R::CAMERA)), R::CAMERA);
         let all = SensorConsumers::everything();
-        assert_eq!(all.readback(all.every_running_agent(None), None, false, None), R::BOTH);
+        assert_eq!(all.readback(all.every_running_agent(None), R::NONE, false, None), R::BOTH);
         // Recorded features: the built-ins read their own sensor, an unknown one both.
         let preset = Preset::paper();
         let builtin = ObservationFeatures::builtin(&preset);

@@ -16,16 +16,16 @@ pub use gamepad::map_gilrs_event;
 pub use gamepad::Gamepads;
 pub use input::{Key, PadAxis, PadButton, SessionEvent};
 pub use mapper::InputMapper;
-pub use plugin::{collect_training_frames, decide_teleop, extend_endless_plan, EndlessPlan, TeleopCommand, TeleopPlugin};
+pub use plugin::{
+    collect_training_frames, decide_teleop, extend_endless_plan, EndlessPlan, TeleopCommand, TeleopDriven, TeleopPlugin,
+    TeleopSystems, TELEOP,
+};
 pub use session::{
     load_fitting, RecordingState, SessionConfig, SessionDriver, SessionError, SessionStatus, SessionSummary,
     SessionView, Takeover, TeleopSession,
 };
 pub use trace::{Trace, TraceError, TraceHeader, TraceRecord, TraceSession, TraceWriter, TRACE_FORMAT, TRACE_VERSION};
-pub use trainer::{
-    train_epoch, BackgroundTrainer, EpochReport, FrameShapeError, TrainSettings, TrainingResult, TrainingSet,
-    TrainingSnapshot,
-};
+pub use trainer::{train_press, BackgroundTrainer, EpochReport, TrainSettings, TrainingResult, TrainingSet};
 
 /// The usual imports for running a teleop session.
 pub mod prelude {

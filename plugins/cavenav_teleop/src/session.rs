@@ -15,8 +15,9 @@ use std::sync::Arc;
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
-use cavenav_core::{OverlayCanvas, SensorOverlays, 
-    Agent, CaveMap, Driver, Episode, InEnv, Lidar, ObservationFeatures, Outcome, Pose, Preset, SimTick,
+use cavenav_core::{
+    Agent, CaveMap, Episode, InEnv, Lidar, ObservationFeatures, Outcome, OverlayCanvas, Pose, Preset, SensorOverlays,
+    SimTick,
 };
 use cavenav_judge::EpisodeLog;
 use cavenav_policy::{Checkpoint, PolicyModel, PolicyNet};
@@ -91,7 +92,10 @@ pub enum SessionError {
     /// The network does not fit the preset's sensors.
     #[error(transparent)]
     Model(#[from] cavenav_policy::PolicyDriverError),
-    /// The plan has no episode to start.
+    /// The driver of the session is not registered in the App.
+    #[error(transparent)]
+    Driver(#[from] cavenav_core::UnknownDriver),
+    /// The plan has no episode to start, or its first episode could not start.
     #[error("the session's first episode could not start (suite `{suite}`)")]
     NoEpisode {
         /// The suite.
@@ -216,16 +220,12 @@ impl TeleopSession {
         let model = PolicyModel::new(net, &preset)?;
         let dataset_error = |source| SessionError::Dataset { dir: data.clone(), source };
         let info = DatasetInfo::from_features(&preset, &ObservationFeatures::builtin(&preset));
-        let mut training = TrainingSet::new(
-            (preset.camera.width * preset.camera.height * 3) as usize,
-            preset.lidar.rays as usize,
-        );
         let existed = data.join("meta/info.json").is_file();
         // The writer first: it refuses a dataset recorded with other settings, saying how.
         let writer = DatasetWriter::create_or_append(&data, &info).map_err(dataset_error)?;
-        let initial = match existed {
-            true => read_existing(&data, driver, &mut training).map_err(dataset_error)?,
-            false => (0, 0),
+        let (initial, training) = match existed {
+            true => read_existing(&data, driver, model.net())?,
+            false => ((0, 0), TrainingSet::new(model.net().inputs())),
         };
         app.add_plugins(RecorderPlugin::new(writer).map_err(dataset_error)?);
         app.add_plugins(TeleopPlugin);
@@ -247,10 +247,12 @@ impl TeleopSession {
         app.insert_resource(EpisodePlan::new(suite, seed, indices));
         let world = app.world_mut();
         let core_driver = match driver {
-            SessionDriver::Person => Driver::Teleop,
-            SessionDriver::Expert => Driver::Expert,
+            SessionDriver::Person => crate::TELEOP,
+            SessionDriver::Expert => "expert",
         };
-        let env = spawn_environments(world, 1, core_driver)[0];
+        let env = *spawn_environments(world, 1, core_driver)?
+            .first()
+            .ok_or_else(|| SessionError::NoEpisode { suite: suite_name.clone() })?;
         let _ = world.run_system_cached(start_next_episodes);
         let agent = world
             .query_filtered::<(Entity, &InEnv), With<Agent>>()
@@ -669,20 +671,14 @@ pub fn load_fitting(path: &Path, preset: &Preset) -> Result<PolicyModel, String>
 }
 
 /// Counts the episodes and frames of the dataset at `dir`; a person's session also keeps its
-/// frames for training (the paper trains on all the data so far).
-fn read_existing(dir: &Path, driver: SessionDriver, training: &mut TrainingSet) -> Result<(u64, u64), DatasetError> {
-    let dataset = Dataset::open(dir)?;
-    if driver == SessionDriver::Person {
-        for sample in dataset.samples()? {
-            let s = sample?;
-            if training.push(&s.camera, &s.lidar, s.target()).is_err() {
-                return Err(DatasetError::Recorder(format!(
-                    "its frames ({} image bytes, {} rays) do not fit this preset's sensors",
-                    s.camera.len(),
-                    s.lidar.len()
-                )));
-            }
-        }
-    }
-    Ok((dataset.len() as u64, dataset.total_frames()))
+/// frames for training, as `net` reads them (the paper trains on all the data so far).
+fn read_existing(dir: &Path, driver: SessionDriver, net: &PolicyNet) -> Result<((u64, u64), TrainingSet), SessionError> {
+    let dataset = Dataset::open(dir).map_err(|source| SessionError::Dataset { dir: dir.to_path_buf(), source })?;
+    let counts = (dataset.len() as u64, dataset.total_frames());
+    let training = match driver {
+        SessionDriver::Person if !dataset.is_empty() => TrainingSet::load(&dataset, net.inputs())
+            .map_err(|e| SessionError::Dataset { dir: dir.to_path_buf(), source: DatasetError::Recorder(e.to_string()) })?,
+        _ => TrainingSet::new(net.inputs()),
+    };
+    Ok((counts, training))
 }

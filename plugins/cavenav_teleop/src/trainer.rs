@@ -1,120 +1,88 @@
 //! The paper's training press: one epoch over every frame recorded so far, shuffled, batch 1,
 //! plain SGD, on a copy of the network, in a background thread.
 //!
-//! The frames live in memory as recorded ([`TrainingSet`], append-only blocks shared with the
-//! trainer, so a press copies no image). An epoch is deterministic: the same frames, weights,
-//! seed and round give bit-identical weights.
+//! The frames are the network's inputs ([`cavenav_train::Frames`], through its
+//! `InputLayout`), and an epoch is [`cavenav_train::train_epoch`]: the same code as
+//! `cavenav train`, so a session trains on whatever features the network reads, a sensor
+//! plugin's included. An epoch is deterministic: the same frames, weights, seed and round give
+//! bit-identical weights.
 
 use std::sync::mpsc::{self, Receiver, TryRecvError};
-use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use bevy_ecs::prelude::Resource;
-use cavenav_core::{derive_seed, Action, SeedStream};
-use cavenav_policy::{ImageData, InputBatch, PolicyError, PolicyNet, TrainConfig};
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use bevy_ecs::prelude::{Entity, Resource};
+use cavenav_core::{Action, FeatureValue, Silent};
+use cavenav_policy::{InputLayout, PolicyError, PolicyNet};
+use cavenav_recorder::Dataset;
+use cavenav_train::{EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError, train_epoch};
 
-/// Frames per shared block.
-const BLOCK_FRAMES: usize = 1024;
-
-/// A run of frames: images as recorded (u8, HWC), LiDAR in cells, labels.
-#[derive(Clone, Debug, Default)]
-struct Block {
-    images: Vec<u8>,
-    lidar: Vec<f32>,
-    labels: Vec<u8>,
-}
-
-/// Every frame recorded for training so far (the paper's in-memory dataset).
+/// Every frame recorded for training so far (the paper's in-memory dataset), as the network's
+/// inputs.
 #[derive(Resource, Clone, Debug)]
 pub struct TrainingSet {
-    image_len: usize,
-    rays: usize,
-    full: Vec<Arc<Block>>,
-    open: Block,
-}
-
-/// A frame does not have the set's shapes.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("a frame of {image} image bytes and {rays} LiDAR rays does not fit a training set of {want_image} and {want_rays}")]
-pub struct FrameShapeError {
-    image: usize,
-    rays: usize,
-    want_image: usize,
-    want_rays: usize,
+    frames: Frames,
+    layout: InputLayout,
+    /// Per recorded agent: its episode, step and action at its last frame, for the next
+    /// frame's previous action.
+    last: Vec<(Entity, u64, u64, Action)>,
 }
 
 impl TrainingSet {
-    /// An empty set of frames with `image_len` image bytes and `rays` LiDAR ranges each.
-    pub fn new(image_len: usize, rays: usize) -> Self {
-        Self { image_len, rays, full: Vec::new(), open: Block::default() }
+    /// No frame yet, for a network whose inputs `layout` describes.
+    pub fn new(layout: &InputLayout) -> Self {
+        Self { frames: Frames::new(layout), layout: layout.clone(), last: Vec::new() }
     }
 
-    /// Appends a frame: the camera image, the LiDAR ranges (cells) and the applied action.
-    pub fn push(&mut self, image: &[u8], lidar: &[f32], action: Action) -> Result<(), FrameShapeError> {
-        if image.len() != self.image_len || lidar.len() != self.rays {
-            return Err(FrameShapeError { image: image.len(), rays: lidar.len(), want_image: self.image_len, want_rays: self.rays });
-        }
-        self.open.images.extend_from_slice(image);
-        self.open.lidar.extend_from_slice(lidar);
-        self.open.labels.push(action.label());
-        if self.open.labels.len() == BLOCK_FRAMES {
-            self.full.push(Arc::new(std::mem::take(&mut self.open)));
+    /// Every readable frame of `dataset`, as `layout` reads them.
+    pub fn load(dataset: &Dataset, layout: &InputLayout) -> Result<Self, TrainError> {
+        let mut cache = FrameCache::default();
+        let frames = cache.load(std::slice::from_ref(dataset), layout, &Silent)?.clone();
+        Ok(Self { frames, layout: layout.clone(), last: Vec::new() })
+    }
+
+    /// The inputs' layout.
+    pub fn layout(&self) -> &InputLayout {
+        &self.layout
+    }
+
+    /// Appends `agent`'s frame at step `step` of episode `episode`: its feature values (in the
+    /// layout's order) and the action applied, which is its label.
+    pub fn push(
+        &mut self,
+        agent: Entity,
+        (episode, step): (u64, u64),
+        values: &[FeatureValue<'_>],
+        action: Action,
+    ) -> Result<(), PolicyError> {
+        let slot = self.last.iter().position(|l| l.0 == agent);
+        let previous = match slot.map(|i| self.last[i]) {
+            Some((_, e, s, a)) if e == episode && s + 1 == step => a,
+            _ => Action::default(),
+        };
+        let key = u64::MAX - episode;
+        self.frames.push(&self.layout, values, previous, action, key)?;
+        let entry = (agent, episode, step, action);
+        match slot {
+            Some(i) => self.last[i] = entry,
+            None => self.last.push(entry),
         }
         Ok(())
     }
 
     /// Frames held.
     pub fn len(&self) -> usize {
-        self.full.len() * BLOCK_FRAMES + self.open.labels.len()
+        self.frames.len()
     }
 
     /// True when no frame is held.
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.frames.is_empty()
     }
 
-    /// The frames so far, shared (the last, partly filled block is copied).
-    pub fn snapshot(&self) -> TrainingSnapshot {
-        let mut blocks = self.full.clone();
-        if !self.open.labels.is_empty() {
-            blocks.push(Arc::new(self.open.clone()));
-        }
-        TrainingSnapshot { image_len: self.image_len, rays: self.rays, blocks }
-    }
-}
-
-/// The frames one training press trains on.
-#[derive(Clone, Debug)]
-pub struct TrainingSnapshot {
-    image_len: usize,
-    rays: usize,
-    blocks: Vec<Arc<Block>>,
-}
-
-impl TrainingSnapshot {
-    /// Frames in the snapshot.
-    pub fn len(&self) -> usize {
-        self.blocks.iter().map(|b| b.labels.len()).sum()
-    }
-
-    /// True when there is no frame.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Frame `i`: image, LiDAR (cells), label.
-    fn frame(&self, i: usize) -> (&[u8], &[f32], u8) {
-        let block = &self.blocks[i / BLOCK_FRAMES];
-        let j = i % BLOCK_FRAMES;
-        (
-            &block.images[j * self.image_len..(j + 1) * self.image_len],
-            &block.lidar[j * self.rays..(j + 1) * self.rays],
-            block.labels[j],
-        )
+    /// The frames so far, for a training press (a copy: recording goes on meanwhile).
+    pub fn snapshot(&self) -> Frames {
+        self.frames.clone()
     }
 }
 
@@ -148,43 +116,38 @@ pub struct EpochReport {
     pub seconds: f64,
 }
 
-/// One epoch over `data` in the order of round `round`: batch 1, SGD. The network's own input
-/// normalisation scales the LiDAR. On an error (a non-finite loss) the weights keep the
-/// steps done so far; the caller discards the copy.
-pub fn train_epoch(
+/// One epoch over `frames` in the order of round `round`: batch 1, SGD, every frame trains. On
+/// an error (a non-finite loss) the weights keep the steps done so far; the caller discards
+/// the copy.
+pub fn train_press(
     net: &mut PolicyNet,
-    data: &TrainingSnapshot,
+    frames: &Frames,
     settings: TrainSettings,
     round: u32,
-) -> Result<EpochReport, PolicyError> {
+) -> Result<EpochReport, TrainError> {
     let started = Instant::now();
-    let mut order: Vec<usize> = (0..data.len()).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(derive_seed(settings.seed, SeedStream::Training, u64::from(round))));
-    let divisor = net.normalization().lidar_divisor;
-    let config = TrainConfig { learning_rate: settings.learning_rate, ..Default::default() };
-    let (mut loss, mut correct, mut lidar) = (0.0f64, 0usize, vec![0.0f32; data.rays]);
-    for &i in &order {
-        let (image, ranges, label) = data.frame(i);
-        for (out, r) in lidar.iter_mut().zip(ranges) {
-            *out = r / divisor;
-        }
-        let batch = InputBatch { images: ImageData::U8(image), lidar: &lidar };
-        let stats = net.train_step(&batch, &[usize::from(label)], &config)?;
-        loss += f64::from(stats.loss);
-        correct += stats.correct;
-    }
-    let n = order.len().max(1) as f64;
+    let plan = EpochPlan {
+        epoch: round.max(1) as usize,
+        epochs: round.max(1) as usize,
+        batch: 1,
+        lr: settings.learning_rate,
+        schedule: LrSchedule::Constant,
+        class_weights: Vec::new(),
+        samples: None,
+        seed: settings.seed,
+    };
+    let metrics = train_epoch(net, frames, &Split::all(frames), &plan, &mut Vec::new(), &Silent)?;
     Ok(EpochReport {
         round,
-        frames: order.len(),
-        mean_loss: loss / n,
-        accuracy: correct as f64 / n,
+        frames: frames.len(),
+        mean_loss: metrics.train_loss,
+        accuracy: metrics.train_accuracy,
         seconds: started.elapsed().as_secs_f64(),
     })
 }
 
 /// A finished press: the new weights, or why there are none.
-pub type TrainingResult = Result<(PolicyNet, EpochReport), PolicyError>;
+pub type TrainingResult = Result<(PolicyNet, EpochReport), TrainError>;
 
 /// At most one training press at a time, on a thread of its own.
 #[derive(Debug, Default)]
@@ -200,6 +163,15 @@ struct Job {
     thread: JoinHandle<()>,
 }
 
+/// The press's thread stopped without a result.
+fn lost() -> TrainError {
+    TrainError::Policy(PolicyError::Input {
+        what: "training thread",
+        expected: "a result".into(),
+        found: "it stopped without one (it panicked)".into(),
+    })
+}
+
 impl BackgroundTrainer {
     /// No press running.
     pub fn new() -> Self {
@@ -213,23 +185,21 @@ impl BackgroundTrainer {
 
     /// Starts round `round` on a copy of `net`. Returns false (and starts nothing) when a
     /// press is already running.
-    pub fn start(&mut self, round: u32, net: &PolicyNet, data: TrainingSnapshot, settings: TrainSettings) -> bool {
+    pub fn start(&mut self, round: u32, net: &PolicyNet, frames: Frames, settings: TrainSettings) -> bool {
         if self.job.is_some() {
             return false;
         }
         let mut net = net.clone();
-        let frames = data.len();
+        let count = frames.len();
         let (send, result) = mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name(format!("cavenav-train-{round}"))
-            .spawn(move || {
-                let outcome = train_epoch(&mut net, &data, settings, round).map(|report| (net, report));
-                // The session may be gone; then nobody wants the weights.
-                let _ = send.send(outcome);
-            });
+        let thread = std::thread::Builder::new().name(format!("cavenav-train-{round}")).spawn(move || {
+            let outcome = train_press(&mut net, &frames, settings, round).map(|report| (net, report));
+            // The session may be gone; then nobody wants the weights.
+            let _ = send.send(outcome);
+        });
         match thread {
             Ok(thread) => {
-                self.job = Some(Job { round, frames, result, thread });
+                self.job = Some(Job { round, frames: count, result, thread });
                 true
             }
             Err(e) => {
@@ -245,11 +215,7 @@ impl BackgroundTrainer {
         let result = match job.result.try_recv() {
             Ok(result) => result,
             Err(TryRecvError::Empty) => return None,
-            Err(TryRecvError::Disconnected) => Err(PolicyError::Input {
-                what: "training thread",
-                expected: "a result".into(),
-                found: "it stopped without one (it panicked)".into(),
-            }),
+            Err(TryRecvError::Disconnected) => Err(lost()),
         };
         let job = self.job.take()?;
         let _ = job.thread.join();
@@ -259,13 +225,7 @@ impl BackgroundTrainer {
     /// Waits for the press running, if any.
     pub fn wait(&mut self) -> Option<(u32, TrainingResult)> {
         let job = self.job.take()?;
-        let result = job.result.recv().unwrap_or_else(|_| {
-            Err(PolicyError::Input {
-                what: "training thread",
-                expected: "a result".into(),
-                found: "it stopped without one (it panicked)".into(),
-            })
-        });
+        let result = job.result.recv().unwrap_or_else(|_| Err(lost()));
         let _ = job.thread.join();
         Some((job.round, result))
     }
@@ -274,10 +234,11 @@ impl BackgroundTrainer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cavenav_core::{Dtype, FeatureKind, FeatureSpec};
     use cavenav_policy::ModelConfig;
 
-    fn tiny() -> ModelConfig {
-        ModelConfig {
+    fn tiny() -> PolicyNet {
+        let config = ModelConfig {
             name: "tiny".into(),
             image_height: 4,
             image_width: 4,
@@ -287,40 +248,47 @@ mod tests {
             lidar_widths: vec![4],
             head_widths: vec![4],
             ..ModelConfig::paper()
-        }
+        };
+        let mut net = PolicyNet::init(&config, 1).unwrap();
+        let specs = [
+            FeatureSpec::new("camera", vec![4, 4, 3], Dtype::U8, FeatureKind::Image, 255.0),
+            FeatureSpec::new("lidar", vec![3], Dtype::F32, FeatureKind::Vector, 12.4),
+        ];
+        net.set_inputs(&specs).unwrap();
+        net
     }
 
-    fn data(n: usize) -> TrainingSet {
-        let mut set = TrainingSet::new(4 * 4 * 3, 3);
+    fn data(net: &PolicyNet, n: usize) -> TrainingSet {
+        let mut set = TrainingSet::new(net.inputs());
         for i in 0..n {
             let image: Vec<u8> = (0..48).map(|p| ((p * 7 + i * 13) % 256) as u8).collect();
             let lidar = [i as f32 % 5.0, 2.0, 12.4];
-            set.push(&image, &lidar, Action::ALL[i % 3]).unwrap();
+            let values = [FeatureValue::U8(&image), FeatureValue::F32(&lidar)];
+            set.push(Entity::PLACEHOLDER, (0, i as u64), &values, Action::ALL[i % 3]).unwrap();
         }
         set
     }
 
     #[test]
-    fn the_set_spans_blocks_and_refuses_wrong_shapes() {
-        let set = data(BLOCK_FRAMES + 5);
-        let snap = set.snapshot();
-        assert_eq!((set.len(), snap.len()), (BLOCK_FRAMES + 5, BLOCK_FRAMES + 5));
-        let (_, lidar, label) = snap.frame(BLOCK_FRAMES + 1);
-        assert_eq!((lidar[0], label), (((BLOCK_FRAMES + 1) % 5) as f32, ((BLOCK_FRAMES + 1) % 3) as u8));
-        let mut set = set;
-        assert!(set.push(&[0; 3], &[0.0; 3], Action::Left).is_err());
+    fn frames_keep_the_previous_action_within_an_episode_and_refuse_wrong_shapes() {
+        let net = tiny();
+        let mut set = data(&net, 5);
+        assert_eq!(set.len(), 5);
+        assert_eq!(set.snapshot().labels, [0, 1, 2, 0, 1]);
+        assert!(set.push(Entity::PLACEHOLDER, (0, 5), &[FeatureValue::U8(&[0; 3])], Action::Left).is_err());
     }
 
     #[test]
-    fn an_epoch_is_deterministic_and_learns() {
-        let snap = data(60).snapshot();
+    fn a_press_is_deterministic_and_learns() {
+        let base = tiny();
+        let frames = data(&base, 60).snapshot();
         let settings = TrainSettings { learning_rate: 0.05, seed: 3 };
         let run = || {
-            let mut net = PolicyNet::init(&tiny(), 1).unwrap();
-            let first = train_epoch(&mut net, &snap, settings, 1).unwrap();
+            let mut net = base.clone();
+            let first = train_press(&mut net, &frames, settings, 1).unwrap();
             let mut last = first;
             for round in 2..=15 {
-                last = train_epoch(&mut net, &snap, settings, round).unwrap();
+                last = train_press(&mut net, &frames, settings, round).unwrap();
             }
             let weights: Vec<u32> = net.params().flat_map(|p| p.values().iter().map(|v| v.to_bits())).collect();
             (first, last, weights)
@@ -334,14 +302,14 @@ mod tests {
 
     #[test]
     fn background_training_matches_the_foreground() {
-        let snap = data(20).snapshot();
+        let net = tiny();
+        let frames = data(&net, 20).snapshot();
         let settings = TrainSettings::default();
-        let net = PolicyNet::init(&tiny(), 2).unwrap();
         let mut expected = net.clone();
-        train_epoch(&mut expected, &snap, settings, 1).unwrap();
+        train_press(&mut expected, &frames, settings, 1).unwrap();
         let mut trainer = BackgroundTrainer::new();
-        assert!(trainer.start(1, &net, snap.clone(), settings));
-        assert!(!trainer.start(2, &net, snap, settings), "one press at a time");
+        assert!(trainer.start(1, &net, frames.clone(), settings));
+        assert!(!trainer.start(2, &net, frames, settings), "one press at a time");
         assert_eq!(trainer.running().map(|r| r.0), Some(1));
         let (round, result) = trainer.wait().unwrap();
         let (trained, report) = result.unwrap();

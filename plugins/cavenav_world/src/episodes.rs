@@ -3,8 +3,8 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    derive_seed, Action, Agent, Camera, CaveMap, Cell, Contacts, Driver, Environment, Episode,
-    EpisodeStatus, Goal, InEnv, Lidar, Pose, Preset, SeedStream, SimTick, TickSystems,
+    derive_seed, set_driver, Action, Agent, Camera, CaveMap, Cell, Contacts, Environment, Episode, EpisodeStatus, Goal,
+    InEnv, Lidar, Pose, Preset, SeedStream, SimTick, TickSystems, UnknownDriver,
 };
 use glam::UVec2;
 use rayon::prelude::*;
@@ -92,12 +92,15 @@ pub struct EpisodePlan {
     pub indices: Vec<u64>,
     /// How many have been handed out.
     pub next: usize,
+    /// Episodes that could not start (their map or goal could not be made): index, seed and
+    /// why. A runner stops at the first one instead of waiting for an episode that never ends.
+    pub failed: Vec<(u64, u64, String)>,
 }
 
 impl EpisodePlan {
     /// A plan running `indices` of `suite`.
     pub fn new(suite: Suite, master_seed: u64, indices: Vec<u64>) -> Self {
-        Self { suite, master_seed, indices, next: 0 }
+        Self { suite, master_seed, indices, next: 0, failed: Vec::new() }
     }
 
     /// True when every episode has been handed out.
@@ -106,44 +109,55 @@ impl EpisodePlan {
     }
 }
 
+/// The system set of [`EpisodesPlugin`], in [`TickSystems::Reset`]: order a system
+/// `.before(EpisodesSystems)` to see ended episodes before their environments start the next.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct EpisodesSystems;
+
 /// Starts episodes from the [`EpisodePlan`] in free environments.
 ///
-/// Systems, in [`SimTick`]:
-/// - `start_next_episodes` in [`TickSystems::Reset`]: every environment whose episode ended (or
-///   that has none) takes the next episode of the plan, or goes idle when the plan is exhausted.
+/// Systems, in [`SimTick`], in [`EpisodesSystems`] (inside [`TickSystems::Reset`]):
+/// - [`start_next_episodes`]: every environment whose episode ended (or that has none) takes
+///   the next episode of the plan, or goes idle when the plan is exhausted.
 pub struct EpisodesPlugin;
 
 impl Plugin for EpisodesPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(SimTick, start_next_episodes.in_set(TickSystems::Reset));
+        app.configure_sets(SimTick, EpisodesSystems.in_set(TickSystems::Reset));
+        app.add_systems(SimTick, start_next_episodes.in_set(EpisodesSystems));
     }
 }
 
-/// Spawns `n` idle environments (environment, agent and goal entities) driven by `driver`, and
-/// returns the environment entities in slot order. Run [`start_next_episodes`] (or a tick) to
-/// give them episodes.
-pub fn spawn_environments(world: &mut World, n: u32, driver: Driver) -> Vec<Entity> {
+/// Spawns `n` idle environments (environment, agent and goal entities) whose agents the driver
+/// registered as `driver` drives (see `cavenav_core::DriverAppExt`), and returns the
+/// environment entities in slot order. Run [`start_next_episodes`] (or a tick) to give them
+/// episodes. A driver that no plugin registered is an error, and nothing is spawned.
+pub fn spawn_environments(world: &mut World, n: u32, driver: &str) -> Result<Vec<Entity>, UnknownDriver> {
+    if world.get_resource::<cavenav_core::Drivers>().and_then(|d| d.get(driver)).is_none() {
+        let known = world.get_resource::<cavenav_core::Drivers>().map(|d| d.names()).unwrap_or_default();
+        return Err(UnknownDriver { name: driver.to_string(), known });
+    }
     let preset = world.get_resource::<Preset>().cloned().unwrap_or_else(Preset::paper);
     let placeholder = CaveMap::filled(preset.world.width, preset.world.height, Cell::Wall);
-    (0..n)
-        .map(|slot| {
-            let env = world
-                .spawn((Environment { slot }, placeholder.clone(), Episode::default()))
-                .id();
-            world.spawn((
+    let mut envs = Vec::with_capacity(n as usize);
+    for slot in 0..n {
+        let env = world.spawn((Environment { slot }, placeholder.clone(), Episode::default())).id();
+        let agent = world
+            .spawn((
                 Agent,
                 InEnv(env),
                 Pose::default(),
                 Action::default(),
-                driver,
                 Lidar::default(),
                 Camera::default(),
                 Contacts::default(),
-            ));
-            world.spawn((Goal { cell: UVec2::ZERO }, InEnv(env)));
-            env
-        })
-        .collect()
+            ))
+            .id();
+        set_driver(world, agent, driver)?;
+        world.spawn((Goal { cell: UVec2::ZERO }, InEnv(env)));
+        envs.push(env);
+    }
+    Ok(envs)
 }
 
 /// See [`EpisodesPlugin`].
@@ -177,18 +191,20 @@ pub fn start_next_episodes(
         jobs.push((entity, plan.indices[plan.next]));
         plan.next += 1;
     }
-    let setups: Vec<(Entity, Result<EpisodeSetup, WorldError>)> = jobs
+    let setups: Vec<(Entity, u64, Result<EpisodeSetup, WorldError>)> = jobs
         .into_par_iter()
-        .map(|(entity, index)| (entity, plan.suite.setup(&preset, plan.master_seed, index)))
+        .map(|(entity, index)| (entity, index, plan.suite.setup(&preset, plan.master_seed, index)))
         .collect();
     let mut started = std::collections::HashMap::with_capacity(setups.len());
-    for (entity, setup) in setups {
+    for (entity, index, setup) in setups {
         let Ok((_, _, mut episode, mut map)) = envs.get_mut(entity) else { continue };
         let setup = match setup {
             Ok(setup) => setup,
             Err(err) => {
-                // Suites are checked when they are built; this is a bug, not bad input.
-                tracing::error!("cannot start an episode: {err}");
+                // A generator that cannot make this episode's map (settings that leave no
+                // room): the plan records it, and the runner stops with its reason.
+                let seed = plan.suite.episode_seed(plan.master_seed, index);
+                plan.failed.push((index, seed, err.to_string()));
                 episode.status = EpisodeStatus::Idle;
                 continue;
             }

@@ -27,7 +27,7 @@ pub use test_maps::{TestMap, TEST_MAPS};
 pub use text::{load_text, parse_text, save_text, to_text, to_text_with_notes, MAX_MAP_SIDE, TEXT_HEADER};
 pub use winding::{generate_winding, WindingMap, MAX_ATTEMPTS};
 pub use episodes::{
-    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, MapSource, Suite,
+    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems, MapSource, Suite,
 };
 
 /// The usual imports for making maps.
