@@ -87,125 +87,25 @@ pub fn serpentine() -> CaveMap {
     map
 }
 
-/// A small deterministic generator (SplitMix64), so the tests need no RNG crate.
-pub struct TestRng(u64);
-
-impl TestRng {
-    /// A generator for `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// A value in `0..n`.
-    pub fn below(&mut self, n: u32) -> u32 {
-        (self.next_u64() % u64::from(n)) as u32
-    }
-
-    /// A value in `[0, 1)`.
-    pub fn unit(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
-
-/// A map like the authors' "winding" generator (80 x 60, hallway 11, corridors 9 wide): a
-/// self-avoiding walk of 11-cell segments, widened; start near the walk's dead end, heading up;
-/// goal a uniformly drawn free cell the start disk does not touch.
+/// A winding map of the paper preset from the world's own generator (degenerate maps redrawn,
+/// as in a suite), with a goal drawn from the seed.
 pub fn winding(seed: u64) -> CaveMap {
-    const W: i32 = 80;
-    const H: i32 = 60;
-    const HALL: i32 = 11;
-    const HALF: i32 = 4;
-    let mut rng = TestRng::new(seed);
-    let mut carved = vec![false; (W * H) as usize];
-    let mut node = (5 + rng.below(70) as i32, 5 + rng.below(50) as i32);
-    carved[(node.1 * W + node.0) as usize] = true;
-    let mut last_dir = None;
-    loop {
-        let mut dirs = [(1, 0), (-1, 0), (0, 1), (0, -1)];
-        for i in (1..4).rev() {
-            dirs.swap(i, rng.below(i as u32 + 1) as usize);
-        }
-        let next = dirs.into_iter().find(|&(dx, dy)| {
-            let (x, y) = (node.0 + dx * HALL, node.1 + dy * HALL);
-            (5..W - 5).contains(&x) && (5..H - 5).contains(&y) && !carved[(y * W + x) as usize]
-        });
-        let Some((dx, dy)) = next else { break };
-        for s in 1..=HALL {
-            carved[((node.1 + dy * s) * W + node.0 + dx * s) as usize] = true;
-        }
-        node = (node.0 + dx * HALL, node.1 + dy * HALL);
-        last_dir = Some((dx, dy));
-    }
-    let mut map = CaveMap::filled(W as u32, H as u32, Cell::Wall);
-    for (i, _) in carved.iter().enumerate().filter(|(_, c)| **c) {
-        let (cx, cy) = (i as i32 % W, i as i32 / W);
-        for y in (cy - HALF).max(1)..=(cy + HALF).min(H - 2) {
-            for x in (cx - HALF).max(1)..=(cx + HALF).min(W - 2) {
-                map.set(x as u32, y as u32, Cell::Free);
-            }
-        }
-    }
-    let (dx, dy) = last_dir.unwrap_or((0, 0));
-    let start_cell = (node.0 + dx * (HALF - 2), node.1 + dy * (HALF - 2));
-    map.start = Vec2::new(start_cell.0 as f32 + 0.5, start_cell.1 as f32 + 0.5);
-    map.start_heading_deg = -90.0;
-    place_goal(&mut map, &mut rng, 1.0);
-    map
+    generated(cavenav_world::Generator::Winding, seed)
 }
 
-/// Cellular-automata caves (fill 0.45, five 4-5 smoothing passes), start on a cell with 2 cells
-/// of room; parts may be disconnected or narrow, so some goals are unreachable.
+/// A cellular-automata cave of the paper preset from the world's own generator, with a goal
+/// drawn from the seed.
 pub fn caves(seed: u64) -> CaveMap {
-    const W: i32 = 80;
-    const H: i32 = 60;
-    let mut rng = TestRng::new(seed.wrapping_mul(31).wrapping_add(7));
-    let border = |x: i32, y: i32| x == 0 || y == 0 || x == W - 1 || y == H - 1;
-    let mut wall: Vec<bool> = (0..W * H).map(|i| border(i % W, i / W) || rng.unit() < 0.45).collect();
-    for _ in 0..5 {
-        let prev = wall.clone();
-        for y in 1..H - 1 {
-            for x in 1..W - 1 {
-                let n = (-1..=1)
-                    .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
-                    .filter(|&(dx, dy)| prev[((y + dy) * W + x + dx) as usize])
-                    .count();
-                wall[(y * W + x) as usize] = n >= 5;
-            }
-        }
-    }
-    let mut map = CaveMap::filled(W as u32, H as u32, Cell::Free);
-    for (i, _) in wall.iter().enumerate().filter(|(_, w)| **w) {
-        map.set(i as u32 % W as u32, i as u32 / W as u32, Cell::Wall);
-    }
-    let roomy: Vec<UVec2> = map
-        .free_cells()
-        .filter(|c| !disk_overlaps_walls(&map, c.as_vec2() + 0.5, 2.0))
-        .collect();
-    let start = roomy.get(rng.below(roomy.len().max(1) as u32) as usize).copied().unwrap_or(UVec2::new(40, 30));
-    map.start = start.as_vec2() + 0.5;
-    map.start_heading_deg = -90.0;
-    place_goal(&mut map, &mut rng, 1.0);
-    map
+    generated(cavenav_world::Generator::Caves, seed)
 }
 
-fn place_goal(map: &mut CaveMap, rng: &mut TestRng, radius: f32) {
-    let free: Vec<UVec2> = map.free_cells().collect();
-    for _ in 0..1000 {
-        let cell = free[rng.below(free.len() as u32) as usize];
-        if !disk_touches_cell(map.start, radius, cell) {
-            map.set_goal(cell);
-            return;
-        }
-    }
+fn generated(generator: cavenav_world::Generator, seed: u64) -> CaveMap {
+    let suite = cavenav_world::Suite {
+        name: "test".into(),
+        source: cavenav_world::MapSource::Generated(generator),
+        max_steps: 2000,
+    };
+    suite.setup(&cavenav_core::Preset::paper(), 0, seed).expect("a generated map").map
 }
 
 /// Whether the disk touches (overlaps) the unit square of `cell`. Written independently of the

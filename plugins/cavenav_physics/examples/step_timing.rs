@@ -4,8 +4,6 @@
 //!
 //! `cargo run -p cavenav_physics --release --example step_timing [steps]`
 
-#[path = "support/winding_like.rs"]
-mod winding_like;
 
 use bevy_app::App;
 use cavenav_core::{
@@ -34,7 +32,7 @@ fn main() {
     let (mut cells, mut rects) = (0usize, 0usize);
     let seeds = 200;
     for seed in 0..seeds {
-        let map = winding_like::winding_like_map(seed);
+        let map = winding_like_map(seed);
         cells += map.cells().iter().filter(|c| **c == Cell::Wall).count();
         rects += merge_wall_cells(&map).len();
     }
@@ -44,7 +42,7 @@ fn main() {
         rects as f64 / seeds as f64
     );
 
-    let map = winding_like::winding_like_map(3);
+    let map = winding_like_map(3);
     let start = Pose {
         position: map.start,
         heading_deg: map.start_heading_deg,
@@ -117,7 +115,7 @@ fn time_plugin_ticks(envs: usize, ticks: usize) -> f64 {
     let mut app = App::new();
     app.add_plugins((CorePlugin, PhysicsPlugin));
     for slot in 0..envs {
-        let map = winding_like::winding_like_map(slot as u64);
+        let map = winding_like_map(slot as u64);
         let start = Pose {
             position: map.start,
             heading_deg: map.start_heading_deg,
@@ -138,4 +136,9 @@ fn time_plugin_ticks(envs: usize, ticks: usize) -> f64 {
         app.world_mut().run_schedule(SimTick);
     }
     t.elapsed().as_nanos() as f64 / ticks as f64
+}
+
+/// The paper preset's winding map of `seed`, from the world's generator.
+fn winding_like_map(seed: u64) -> cavenav_core::CaveMap {
+    cavenav_world::Generator::Winding.generate(&cavenav_core::Preset::paper(), seed).expect("a winding map")
 }

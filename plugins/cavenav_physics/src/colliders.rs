@@ -232,8 +232,9 @@ mod tests {
                 walls > 1000,
                 "seed {seed}: only {walls} wall cells, not a cave"
             );
+            // A winding map's walls merge into a few rectangles: 50 or more cells each.
             assert!(
-                rects.len() * 100 < walls,
+                rects.len() * 50 < walls,
                 "seed {seed}: {} rectangles for {walls} wall cells",
                 rects.len()
             );

@@ -6,9 +6,14 @@ mod kinematics;
 mod plugin;
 mod world;
 
+/// Maps for this crate's unit tests: the world's own winding generator.
 #[cfg(test)]
-#[path = "../examples/support/winding_like.rs"]
-mod test_maps;
+mod test_maps {
+    /// The paper preset's winding map of `seed`.
+    pub fn winding_like_map(seed: u64) -> cavenav_core::CaveMap {
+        cavenav_world::Generator::Winding.generate(&cavenav_core::Preset::paper(), seed).expect("a winding map")
+    }
+}
 
 pub use colliders::{CellRect, ColliderTag};
 pub use kinematics::{integrate, wrap_heading};

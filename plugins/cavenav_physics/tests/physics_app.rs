@@ -1,7 +1,5 @@
 //! The physics plugin in a headless App, driven tick by tick with `run_schedule(SimTick)`.
 
-#[path = "../examples/support/winding_like.rs"]
-mod winding_like;
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
@@ -237,7 +235,7 @@ fn results_do_not_depend_on_thread_count() {
                     spawn_env(
                         &mut app,
                         i,
-                        winding_like::winding_like_map(i as u64),
+                        winding_like_map(i as u64),
                         Action::Forward,
                     )
                     .1
@@ -269,7 +267,7 @@ fn results_do_not_depend_on_thread_count() {
     for (i, (p, _)) in one.iter().enumerate() {
         assert_ne!(
             p.position,
-            winding_like::winding_like_map(i as u64).start,
+            winding_like_map(i as u64).start,
             "agent {i} never moved"
         );
     }
@@ -301,4 +299,9 @@ fn a_second_agent_in_one_environment_is_left_alone() {
         1,
         "exactly one agent steps: {moved:?}"
     );
+}
+
+/// The paper preset's winding map of `seed`, from the world's generator.
+fn winding_like_map(seed: u64) -> cavenav_core::CaveMap {
+    cavenav_world::Generator::Winding.generate(&cavenav_core::Preset::paper(), seed).expect("a winding map")
 }
