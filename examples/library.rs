@@ -29,7 +29,13 @@ fn main() -> Result<(), cavenav_runs::Error> {
     println!("validation accuracy {:?}", trained.epochs.last().and_then(|e| e.val_accuracy));
 
     // The network drives the same episodes the expert drove.
-    let policy = EvalSpec { driver: DriverChoice::Policy, model: Some(trained.checkpoint), suites, episodes: 20, ..EvalSpec::default() };
+    let policy = EvalSpec {
+        driver: DriverChoice::Policy,
+        model: Some(trained.checkpoint),
+        suites,
+        episodes: 20,
+        ..EvalSpec::default()
+    };
     print!("{}", evaluate(&policy, &Silent)?.table());
     Ok(())
 }

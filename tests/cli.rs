@@ -89,8 +89,17 @@ fn eval_writes_a_json_report() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("r.json");
     let out = cavenav(&[
-        "eval", "--driver", "oracle", "--suite", "test1", "--episodes", "3", "--envs", "2",
-        "--json", json.to_str().unwrap(),
+        "eval",
+        "--driver",
+        "oracle",
+        "--suite",
+        "test1",
+        "--episodes",
+        "3",
+        "--envs",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -129,8 +138,19 @@ fn gpu_sensors_give_the_same_report_as_cpu() {
     for sensors in ["cpu", "gpu"] {
         let json = dir.path().join(format!("{sensors}.json"));
         let out = cavenav(&[
-            "eval", "--driver", "expert", "--suite", "test2,random", "--episodes", "4", "--envs", "4",
-            "--sensors", sensors, "--json", json.to_str().unwrap(),
+            "eval",
+            "--driver",
+            "expert",
+            "--suite",
+            "test2,random",
+            "--episodes",
+            "4",
+            "--envs",
+            "4",
+            "--sensors",
+            sensors,
+            "--json",
+            json.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{sensors}: {}", stderr(&out));
         reports.push(std::fs::read(&json).unwrap());
@@ -145,7 +165,14 @@ fn same_command_gives_a_byte_identical_report() {
     for (i, envs) in ["1", "3"].iter().enumerate() {
         let json = dir.path().join(format!("r{i}.json"));
         let out = cavenav(&[
-            "eval", "--suite", "test1,caves", "--episodes", "3", "--envs", envs, "--json",
+            "eval",
+            "--suite",
+            "test1,caves",
+            "--episodes",
+            "3",
+            "--envs",
+            envs,
+            "--json",
             json.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{}", stderr(&out));
@@ -161,8 +188,17 @@ fn render_dumps_identical_frames_on_every_run() {
     for run in ["a", "b"] {
         let out_dir = dir.path().join(run);
         let out = cavenav(&[
-            "render", "--suite", "random", "--episode", "2", "--steps", "30", "--every", "10",
-            "--out", out_dir.to_str().unwrap(),
+            "render",
+            "--suite",
+            "random",
+            "--episode",
+            "2",
+            "--steps",
+            "30",
+            "--every",
+            "10",
+            "--out",
+            out_dir.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{}", stderr(&out));
         let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&out_dir)
@@ -178,7 +214,14 @@ fn render_dumps_identical_frames_on_every_run() {
     let names: Vec<&str> = runs[0].iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(
         names,
-        ["camera_00000.png", "camera_00010.png", "camera_00020.png", "topdown_00000.png", "topdown_00010.png", "topdown_00020.png"]
+        [
+            "camera_00000.png",
+            "camera_00010.png",
+            "camera_00020.png",
+            "topdown_00000.png",
+            "topdown_00010.png",
+            "topdown_00020.png"
+        ]
     );
     assert!(runs[0] == runs[1], "two renders of the same episode differ");
 }
@@ -195,7 +238,16 @@ fn a_policy_needs_its_model_and_the_reflex_flags_need_a_policy() {
     // before it writes anything.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demos");
-    let err = fails(&["collect", "--no-contact-guard", "--suite", "test1", "--episodes", "1", "--out", out.to_str().unwrap()]);
+    let err = fails(&[
+        "collect",
+        "--no-contact-guard",
+        "--suite",
+        "test1",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(err.contains("--no-contact-guard") && err.contains("--driver policy"), "{err}");
     assert!(!out.exists(), "nothing was written");
 }

@@ -3,7 +3,6 @@
 
 use cavenav_runs::prelude::*;
 
-
 fn run(suite: &str, driver: &str, episodes: u64, envs: u32) -> Vec<EpisodeEnded> {
     let preset = Preset::paper();
     let suite = resolve_suite(suite, &preset).unwrap();

@@ -7,8 +7,8 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use cavenav_policy::Checkpoint;
-use cavenav_runs::{CollectSpec, DriverChoice, Silent, TrainSpec, collect, train};
-use common::{Log, episodes};
+use cavenav_runs::{collect, train, CollectSpec, DriverChoice, Silent, TrainSpec};
+use common::{episodes, Log};
 
 /// A network small enough to train in a blink on 64x64x3 images: two stride-2 convolutions of
 /// two filters (16x16x2 = 512 features), LiDAR 20 -> 8, head 8 -> 3.
@@ -124,7 +124,8 @@ fn collected_data_do_not_depend_on_the_number_of_environments() {
         out
     };
     let (one, three) = (record(1, "one"), record(3, "three"));
-    for file in ["meta/info.json", "meta/episodes.jsonl", "data/chunk-000000.safetensors", "data/chunk-000002.safetensors"]
+    for file in
+        ["meta/info.json", "meta/episodes.jsonl", "data/chunk-000000.safetensors", "data/chunk-000002.safetensors"]
     {
         let read = |d: &Path| std::fs::read(d.join(file)).unwrap();
         assert!(read(&one) == read(&three), "{file} differs between 1 and 3 environments");
@@ -296,7 +297,8 @@ fn dagger_data_carry_expert_labels_and_training_continues_from_a_checkpoint() {
     assert!(log.text().contains("4 episodes"), "both datasets are read: {}", log.text());
     assert!(round.provenance.contains_key("init"));
     // Epoch samples: each epoch draws that many of the shuffled frames.
-    let sampled = TrainSpec { batch: 4, epoch_samples: Some(10), out: fx.path("sampled.safetensors"), ..fine_tune.clone() };
+    let sampled =
+        TrainSpec { batch: 4, epoch_samples: Some(10), out: fx.path("sampled.safetensors"), ..fine_tune.clone() };
     let sampled = train(&sampled, &Silent).unwrap();
     assert_eq!((sampled.epochs[0].steps, sampled.provenance["epoch_samples"].as_str()), (3, "10"));
     // The init checkpoint fixes the network: another config is refused.
@@ -309,7 +311,14 @@ fn dagger_data_carry_expert_labels_and_training_continues_from_a_checkpoint() {
 fn noisy_demonstrations_learn_the_experts_labels() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("noisy");
-    let spec = CollectSpec { suites: vec!["test1".into()], episodes: 2, envs: 2, noise: 0.5, out: data.clone(), ..CollectSpec::default() };
+    let spec = CollectSpec {
+        suites: vec!["test1".into()],
+        episodes: 2,
+        envs: 2,
+        noise: 0.5,
+        out: data.clone(),
+        ..CollectSpec::default()
+    };
     collect(&spec, &Silent).unwrap();
     let info = std::fs::read_to_string(data.join("meta/info.json")).unwrap();
     assert!(info.contains("expert_action"), "{info}");

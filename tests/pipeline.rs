@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use cavenav_runs::{Counts, PipelineSpec, Reflexes, Silent, TrainSpec, pipeline, train};
+use cavenav_runs::{pipeline, train, Counts, PipelineSpec, Reflexes, Silent, TrainSpec};
 use common::Log;
 
 const TINY_MODEL: &str = "name = \"tiny\"\nconv_filters = [2]\nconv_stride = 4\nlidar_widths = [8]\nhead_widths = [8]\nprevious_action = true\n";
@@ -68,10 +68,15 @@ fn the_contact_guard_drives_the_policies_unless_turned_off_and_is_named() {
     let dir = tempfile::tempdir().unwrap();
     for (reflexes, on) in [(Reflexes::default(), true), (Reflexes::NONE, false)] {
         let out = dir.path().join(format!("run-{on}"));
-        let report = pipeline(&PipelineSpec { reflexes, select_episodes: 0, ..tiny(dir.path(), &out) }, &Silent).unwrap();
+        let report =
+            pipeline(&PipelineSpec { reflexes, select_episodes: 0, ..tiny(dir.path(), &out) }, &Silent).unwrap();
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert_eq!(md.contains("with the contact guard, in DAgger's rollouts too"), on, "{md}");
-        assert_eq!(md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"), on, "{md}");
+        assert_eq!(
+            md.contains("policy (bc.safetensors, guarded)") && md.contains("policy (dagger.safetensors, guarded)"),
+            on,
+            "{md}"
+        );
         let guard = |name| report.driver(name).unwrap().policy.as_ref().unwrap().contact_guard;
         assert_eq!((guard("bc"), guard("dagger")), (on, on));
         assert!(report.driver("expert").unwrap().policy.is_none(), "the expert drives alone");

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use bevy_ecs::prelude::*;
 use cavenav_runs::prelude::*;
-use cavenav_runs::{RenderSpec, Reflexes, render};
+use cavenav_runs::{render, Reflexes, RenderSpec};
 
 use cavenav_core::EpisodeStatus;
 use cavenav_policy::{ImageData, InputBatch, ModelConfig, PolicyDriverPlugin, PolicyModel, PolicyNet};
@@ -167,7 +167,14 @@ fn batched_decisions_equal_per_agent_predictions() {
     let mut preset = Preset::paper();
     preset.episode.max_steps = 30;
     let suite = cavenav_runs::suites::resolve_suite("random", &preset).unwrap();
-    let spec = RunSpec { preset: preset.clone(), suite, seed: 3, episodes: (0..6).collect(), envs: 6, driver: "policy".into() };
+    let spec = RunSpec {
+        preset: preset.clone(),
+        suite,
+        seed: 3,
+        episodes: (0..6).collect(),
+        envs: 6,
+        driver: "policy".into(),
+    };
     let model = PolicyModel::new(net.clone(), &preset).unwrap();
     let mut run = EvalRun::with_plugins(spec, |app| {
         app.insert_resource(model);
@@ -185,9 +192,7 @@ fn batched_decisions_equal_per_agent_predictions() {
         for (slot, lidar, camera, action) in decisions {
             let mut scan = lidar.ranges.clone();
             net.normalization().normalize_lidar(&mut scan);
-            let alone = net
-                .predict(&InputBatch { images: ImageData::U8(&camera.pixels), lidar: &scan })
-                .unwrap();
+            let alone = net.predict(&InputBatch { images: ImageData::U8(&camera.pixels), lidar: &scan }).unwrap();
             assert_eq!(action.label() as usize, alone.argmax(0), "tick {tick}, env {slot}");
             seen.insert(action.label());
         }

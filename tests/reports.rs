@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use cavenav_runs::report::{EvalReport, merge};
-use cavenav_runs::{DriverChoice, EvalSpec, Shard, Silent, evaluate};
+use cavenav_runs::report::{merge, EvalReport};
+use cavenav_runs::{evaluate, DriverChoice, EvalSpec, Shard, Silent};
 
 /// The small evaluation of these tests, sharded as `shard`, under `seed`.
 fn run(shard: Option<Shard>, seed: u64) -> EvalReport {
@@ -34,8 +34,11 @@ fn shards(dir: &Path) -> Vec<PathBuf> {
 
 /// Reads the reports and merges them.
 fn merged(files: &[&PathBuf]) -> Result<EvalReport, String> {
-    let inputs: Vec<(PathBuf, EvalReport)> =
-        files.iter().map(|p| EvalReport::read_json(p).map(|r| ((*p).clone(), r))).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    let inputs: Vec<(PathBuf, EvalReport)> = files
+        .iter()
+        .map(|p| EvalReport::read_json(p).map(|r| ((*p).clone(), r)))
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
     merge(&inputs).map_err(|e| e.to_string())
 }
 

@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use cavenav_runs::draw::{camera_image, top_down, Overlay};
 use cavenav::window::{FrameLayout, TEXT};
 use cavenav_core::{Camera, Lidar, Pose, Preset};
 use cavenav_policy::{InputNormalization, ModelConfig, PolicyNet};
+use cavenav_runs::draw::{camera_image, top_down, Overlay};
 
 fn cavenav(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_cavenav"))
@@ -66,7 +66,18 @@ fn tiny_model(path: &Path, image_side: usize) {
 fn a_headless_expert_session_records_what_collect_records_and_train_takes() {
     let dir = tempfile::tempdir().unwrap();
     let (data, collected) = (dir.path().join("teleop"), dir.path().join("collect"));
-    let out = cavenav(&["teleop", "--headless", "--driver", "expert", "--episodes", "2", "--suite", "test2", "--data", s(&data)]);
+    let out = cavenav(&[
+        "teleop",
+        "--headless",
+        "--driver",
+        "expert",
+        "--episodes",
+        "2",
+        "--suite",
+        "test2",
+        "--data",
+        s(&data),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(String::from_utf8_lossy(&out.stdout).contains("recorded 2 episodes"));
     let out = cavenav(&["collect", "--suite", "test2", "--episodes", "2", "--envs", "1", "--out", s(&collected)]);
@@ -75,7 +86,8 @@ fn a_headless_expert_session_records_what_collect_records_and_train_takes() {
     let config = dir.path().join("tiny.toml");
     std::fs::write(&config, "name = \"tiny\"\nconv_filters = []\nlidar_widths = []\nhead_widths = [4]\n").unwrap();
     let model = dir.path().join("m.safetensors");
-    let out = cavenav(&["train", "--data", s(&data), "--model-config", s(&config), "--epochs", "1", "--out", s(&model)]);
+    let out =
+        cavenav(&["train", "--data", s(&data), "--model-config", s(&config), "--epochs", "1", "--out", s(&model)]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(model.is_file());
 }
@@ -87,9 +99,7 @@ fn scripted_trace(path: &Path, model: &Path) {
         "session": {"preset": "paper", "suite": "test1", "seed": 3, "episodes": null,
                     "model": s(model), "train_seed": 0, "learning_rate": 0.01}
     });
-    let key = |tick: u64, k: &str, pressed: bool| {
-        serde_json::json!({"tick": tick, "event": {"type": "key", "key": k, "pressed": pressed}})
-    };
+    let key = |tick: u64, k: &str, pressed: bool| serde_json::json!({"tick": tick, "event": {"type": "key", "key": k, "pressed": pressed}});
     let lines = [
         header,
         key(0, "r", true),
@@ -113,7 +123,8 @@ fn scripted_trace(path: &Path, model: &Path) {
 #[test]
 fn a_replayed_trace_records_a_byte_identical_dataset() {
     let dir = tempfile::tempdir().unwrap();
-    let (trace, again, model) = (dir.path().join("t.jsonl"), dir.path().join("t2.jsonl"), dir.path().join("m.safetensors"));
+    let (trace, again, model) =
+        (dir.path().join("t.jsonl"), dir.path().join("t2.jsonl"), dir.path().join("m.safetensors"));
     tiny_model(&model, 64);
     scripted_trace(&trace, &model);
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
@@ -148,15 +159,36 @@ fn bad_traces_maps_and_models_are_clear_errors() {
     // A map that does not load.
     let map = dir.path().join("broken.txt");
     std::fs::write(&map, "this is not a map\n").unwrap();
-    let out = cavenav(&["teleop", "--headless", "--driver", "expert", "--episodes", "1", "--map", s(&map), "--data", s(&data)]);
+    let out = cavenav(&[
+        "teleop",
+        "--headless",
+        "--driver",
+        "expert",
+        "--episodes",
+        "1",
+        "--map",
+        s(&map),
+        "--data",
+        s(&data),
+    ]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("broken.txt"), "{}", stderr(&out));
     // A model of another config.
     let model = dir.path().join("small.safetensors");
     tiny_model(&model, 32);
     let out = cavenav(&[
-        "teleop", "--headless", "--driver", "expert", "--episodes", "1", "--suite", "test1", "--model", s(&model),
-        "--data", s(&data),
+        "teleop",
+        "--headless",
+        "--driver",
+        "expert",
+        "--episodes",
+        "1",
+        "--suite",
+        "test1",
+        "--model",
+        s(&model),
+        "--data",
+        s(&data),
     ]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("camera width: model 32, preset 64"), "{}", stderr(&out));
@@ -228,7 +260,17 @@ fn the_window_shows_the_offscreen_render_and_the_hud() {
     let x = XServer::start();
     let dir = tempfile::tempdir().unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_cavenav"))
-        .args(["teleop", "--suite", "test2", "--seed", "4", "--data", s(&dir.path().join("d")), "--quit-after-ticks", "200"])
+        .args([
+            "teleop",
+            "--suite",
+            "test2",
+            "--seed",
+            "4",
+            "--data",
+            s(&dir.path().join("d")),
+            "--quit-after-ticks",
+            "200",
+        ])
         .env("DISPLAY", &x.display)
         .env_remove("WAYLAND_DISPLAY")
         .stderr(Stdio::piped())
@@ -247,7 +289,8 @@ fn the_window_shows_the_offscreen_render_and_the_hud() {
         assert!(started.elapsed() < Duration::from_secs(60), "no window: {log}");
     }
     std::thread::sleep(Duration::from_millis(1500));
-    let shot = Command::new("xwd").args(["-root", "-silent", "-display", &x.display]).output().expect("xwd (x11-apps) runs");
+    let shot =
+        Command::new("xwd").args(["-root", "-silent", "-display", &x.display]).output().expect("xwd (x11-apps) runs");
     assert!(shot.status.success(), "xwd: {}", String::from_utf8_lossy(&shot.stderr));
     for line in lines.map_while(Result::ok) {
         log.push_str(&line);
@@ -278,7 +321,10 @@ fn the_window_shows_the_offscreen_render_and_the_hud() {
     // The HUD: text drawn in the status and legend areas.
     let text = [TEXT[0], TEXT[1], TEXT[2]];
     let ink = |x0: u32, x1: u32| {
-        (layout.hud_origin.1..layout.hud_origin.1 + 80).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| at(x, y) == text).count()
+        (layout.hud_origin.1..layout.hud_origin.1 + 80)
+            .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+            .filter(|&(x, y)| at(x, y) == text)
+            .count()
     };
     assert!(ink(layout.hud_origin.0, layout.legend_origin.0) > 500, "no status text");
     assert!(ink(layout.legend_origin.0, layout.width) > 500, "no legend");

@@ -1,8 +1,8 @@
 //! `cavenav bench`: agent-steps per second of the whole tick at several environment counts.
 
 use anyhow::Result;
-use cavenav_runs::BenchSpec;
 use cavenav_runs::report::write_atomic;
+use cavenav_runs::BenchSpec;
 use clap::Args;
 use std::path::PathBuf;
 

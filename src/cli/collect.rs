@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::flags::{Bars, DriverArg, Envs, MAX_EPISODES, ReflexFlags, Setup};
+use super::flags::{Bars, DriverArg, Envs, ReflexFlags, Setup, MAX_EPISODES};
 
 /// Arguments of `cavenav collect`.
 #[derive(Args, Debug)]
@@ -49,7 +49,11 @@ pub struct CollectArgs {
 
 /// Runs `cavenav collect`.
 pub fn run(args: CollectArgs) -> Result<()> {
-    anyhow::ensure!((0.0..=1.0).contains(&args.noise), "--noise must be in [0, 1] (a share of windows), not {}", args.noise);
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.noise),
+        "--noise must be in [0, 1] (a share of windows), not {}",
+        args.noise
+    );
     let spec = CollectSpec {
         driver: args.driver.into(),
         model: args.model.clone(),

@@ -34,8 +34,7 @@ pub fn run(args: MapArgs) -> Result<()> {
     if args.goal {
         cavenav_world::place_goal(&mut map, args.seed, preset.agent.radius)?;
     }
-    cavenav_world::save_map(&map, &args.out)
-        .with_context(|| format!("cannot write map {}", args.out.display()))?;
+    cavenav_world::save_map(&map, &args.out).with_context(|| format!("cannot write map {}", args.out.display()))?;
     eprintln!("wrote {}", args.out.display());
     Ok(())
 }

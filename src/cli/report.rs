@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
-use cavenav_runs::report::{EvalReport, comparison_markdown, merge, write_atomic};
+use cavenav_runs::report::{comparison_markdown, merge, write_atomic, EvalReport};
 
 /// Arguments of `cavenav report`.
 #[derive(Args, Debug)]

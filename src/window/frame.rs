@@ -61,7 +61,17 @@ impl FrameLayout {
         let text_lines = STATUS_LINES.max(legend().len() as u32 + 1) + 1 + NOTICE_LINES;
         let height = top + text_lines * LINE + MARGIN;
         let notices_origin = (MARGIN, top + (STATUS_LINES.max(legend().len() as u32 + 1) + 1) * LINE);
-        Self { width, height, camera_origin, camera_scale, map_origin, cell_px, hud_origin, legend_origin, notices_origin }
+        Self {
+            width,
+            height,
+            camera_origin,
+            camera_scale,
+            map_origin,
+            cell_px,
+            hud_origin,
+            legend_origin,
+            notices_origin,
+        }
     }
 }
 

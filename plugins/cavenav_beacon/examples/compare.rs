@@ -32,7 +32,8 @@ fn with_beacon(app: &mut App) {
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let number = |i: usize, default: u64| -> Result<u64> {
-        args.get(i).map_or(Ok(default), |a| a.parse().with_context(|| format!("argument {}: `{a}` is not a count", i + 1)))
+        args.get(i)
+            .map_or(Ok(default), |a| a.parse().with_context(|| format!("argument {}: `{a}` is not a count", i + 1)))
     };
     let (demos, epochs, episodes) = (number(0, 60)?, number(1, 3)?, number(2, 200)?);
     let out = PathBuf::from(args.get(3).map_or("target/beacon-compare", String::as_str));
@@ -43,14 +44,18 @@ fn main() -> Result<()> {
         std::fs::remove_dir_all(&data).with_context(|| format!("cannot replace {}", data.display()))?;
     }
     // Recorded once with the beacon's feature, so both networks learn from the same frames.
-    let demonstrations = CollectSpec { episodes: demos, seed: DEMO_SEED, noise: 0.2, out: data.clone(), ..CollectSpec::default() };
+    let demonstrations =
+        CollectSpec { episodes: demos, seed: DEMO_SEED, noise: 0.2, out: data.clone(), ..CollectSpec::default() };
     cavenav_runs::collect_with(&demonstrations, &Silent, &with_beacon)?;
     let mut table = vec![format!(
         "| sensors | {} |\n|---|{}",
         SUITES.join(" | "),
         SUITES.iter().map(|_| "---:|").collect::<String>()
     )];
-    for (label, inputs) in [("camera + LiDAR (paper)", &["camera", "lidar"][..]), ("camera + LiDAR + beacon", &["camera", "lidar", "beacon"])] {
+    for (label, inputs) in [
+        ("camera + LiDAR (paper)", &["camera", "lidar"][..]),
+        ("camera + LiDAR + beacon", &["camera", "lidar", "beacon"]),
+    ] {
         let name = if inputs.len() == 2 { "fast" } else { "fast_beacon" };
         let checkpoint = train(&out, &data, name, inputs, epochs as usize)?;
         let spec = EvalSpec {

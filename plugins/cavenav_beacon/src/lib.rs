@@ -104,8 +104,8 @@ pub fn measure(pose: &Pose, goal: Vec2, settings: &BeaconSettings, noise: [f32; 
         return Beacon::default();
     }
     let noisy = (distance + noise[0] * settings.distance_noise).clamp(0.0, settings.range);
-    let bearing = offset.y.atan2(offset.x) - pose.heading_deg.to_radians()
-        + (noise[1] * settings.bearing_noise_deg).to_radians();
+    let bearing =
+        offset.y.atan2(offset.x) - pose.heading_deg.to_radians() + (noise[1] * settings.bearing_noise_deg).to_radians();
     let (sin, cos) = bearing.sin_cos();
     Beacon { values: [1.0, noisy / settings.range, sin, cos] }
 }
@@ -198,7 +198,9 @@ pub fn sense_beacons(
 fn draw_beacon(agent: EntityRef<'_>, canvas: &mut dyn OverlayCanvas, settings: &BeaconSettings) {
     let (Some(pose), Some(beacon)) = (agent.get::<Pose>(), agent.get::<Beacon>()) else { return };
     const SEGMENTS: usize = 48;
-    let point = |i: usize| pose.position + Vec2::from_angle(i as f32 * std::f32::consts::TAU / SEGMENTS as f32) * settings.range;
+    let point = |i: usize| {
+        pose.position + Vec2::from_angle(i as f32 * std::f32::consts::TAU / SEGMENTS as f32) * settings.range
+    };
     for i in 0..SEGMENTS {
         canvas.line(point(i), point(i + 1), OVERLAY_RGB);
     }
@@ -222,7 +224,10 @@ mod tests {
         // Goal 10 cells behind an agent heading +x: bearing 180 degrees.
         let b = measure(&pose(20.0, 5.0, 0.0), Vec2::new(10.0, 5.0), &settings, [0.0; 2]);
         assert!(b.heard());
-        assert!((b.values[1] - 0.5).abs() < 1e-6 && b.values[2].abs() < 1e-6 && (b.values[3] + 1.0).abs() < 1e-6, "{b:?}");
+        assert!(
+            (b.values[1] - 0.5).abs() < 1e-6 && b.values[2].abs() < 1e-6 && (b.values[3] + 1.0).abs() < 1e-6,
+            "{b:?}"
+        );
         // Heading up the screen (-90), goal to the right (+x): bearing +90, to the right.
         let b = measure(&pose(0.0, 0.0, -90.0), Vec2::new(4.0, 0.0), &settings, [0.0; 2]);
         assert!((b.values[2] - 1.0).abs() < 1e-6 && b.values[3].abs() < 1e-6, "{b:?}");
@@ -254,7 +259,8 @@ mod tests {
     fn the_plugin_senses_running_agents_and_registers_feature_and_overlay() {
         let mut app = App::new();
         app.add_plugins(BeaconPlugin::default());
-        let episode = Episode { status: EpisodeStatus::Running, seed: 11, steps: 2, max_steps: 10, ..Default::default() };
+        let episode =
+            Episode { status: EpisodeStatus::Running, seed: 11, steps: 2, max_steps: 10, ..Default::default() };
         let env = app.world_mut().spawn(episode).id();
         app.world_mut().spawn((Goal { cell: glam::UVec2::new(10, 0) }, InEnv(env)));
         let agent = app.world_mut().spawn((Agent, InEnv(env), pose(0.5, 0.5, 0.0))).id();

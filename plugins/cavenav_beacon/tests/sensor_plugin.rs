@@ -4,11 +4,11 @@
 
 use bevy_app::App;
 use bevy_ecs::prelude::*;
-use cavenav_runs::{EvalRun, RunSpec};
 use cavenav_beacon::{BeaconPlugin, OVERLAY_RGB};
 use cavenav_core::{Action, Agent, FeatureValue, ObservationFeatures, Preset};
 use cavenav_policy::{Checkpoint, InputRows, ModelConfig, PolicyDriverPlugin, PolicyModel, PolicyNet};
 use cavenav_recorder::{Dataset, DatasetInfo, DatasetWriter, Recorder, RecorderPlugin};
+use cavenav_runs::{EvalRun, RunSpec};
 
 /// A small network on the paper's sensors plus the beacon: one stride-4 convolution.
 fn beacon_config() -> ModelConfig {
@@ -90,8 +90,7 @@ fn beacon_readings_reach_the_dataset_the_policy_input_and_the_frame_dump() {
     let layout = net.inputs();
     assert_eq!(layout.vector_len(), 20 + 4 + 3);
     let t = episode.len() - 1;
-    let values: Vec<FeatureValue<'_>> =
-        layout.specs().iter().map(|s| episode.value(&s.name, t).unwrap()).collect();
+    let values: Vec<FeatureValue<'_>> = layout.specs().iter().map(|s| episode.value(&s.name, t).unwrap()).collect();
     let mut rows = InputRows::new(layout);
     layout.push(&mut rows, &values, Action::Left).unwrap();
     let Some(FeatureValue::F32(beacon)) = episode.value("beacon", t) else { unreachable!() };

@@ -173,7 +173,9 @@ pub enum FeatureError {
         entity: String,
     },
     /// The reading does not have the declared type or number of elements.
-    #[error("agent {entity}: `{feature}` reading is {found_len} x {found}, the spec declares {expected_len} x {expected}")]
+    #[error(
+        "agent {entity}: `{feature}` reading is {found_len} x {found}, the spec declares {expected_len} x {expected}"
+    )]
     WrongShape {
         /// The feature name.
         feature: String,
@@ -304,7 +306,11 @@ impl ObservationFeatures {
 
     /// Reads every feature of `agent`, in order, into `values` (cleared first). Reuse one
     /// `values` for all agents of a tick: it borrows from the world, not from the agent.
-    pub fn extract_all<'w>(&self, agent: EntityRef<'w>, values: &mut Vec<FeatureValue<'w>>) -> Result<(), FeatureError> {
+    pub fn extract_all<'w>(
+        &self,
+        agent: EntityRef<'w>,
+        values: &mut Vec<FeatureValue<'w>>,
+    ) -> Result<(), FeatureError> {
         values.clear();
         for index in 0..self.entries.len() {
             if let Some(value) = self.extract(index, agent) {
@@ -325,7 +331,10 @@ fn lidar_value(agent: EntityRef<'_>) -> Option<FeatureValue<'_>> {
 
 /// The world's `R`, inserting `builtin(preset)` first (the world's [`Preset`], the paper's when
 /// there is none) if the resource is absent: how the sensor registries start.
-pub(crate) fn resource_or_builtin<R: Resource<Mutability = bevy_ecs::component::Mutable>>(world: &mut World, builtin: impl FnOnce(&Preset) -> R) -> Mut<'_, R> {
+pub(crate) fn resource_or_builtin<R: Resource<Mutability = bevy_ecs::component::Mutable>>(
+    world: &mut World,
+    builtin: impl FnOnce(&Preset) -> R,
+) -> Mut<'_, R> {
     if !world.contains_resource::<R>() {
         let value = match world.get_resource::<Preset>() {
             Some(preset) => builtin(preset),

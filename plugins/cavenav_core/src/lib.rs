@@ -32,8 +32,8 @@ pub use settings::*;
 /// The usual imports for writing a cavenav plugin.
 pub mod prelude {
     pub use crate::{
-        Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, DriverAppExt, Environment, Episode,
-        EpisodeEnded, FeatureKind, FeatureSpec, FeatureValue, Goal, InEnv, Lidar, ObservationFeatures,
-        OverlayCanvas, Outcome, Pose, Preset, SensorAppExt, SimTick, TickSystems, Dtype,
+        Action, Agent, Camera, CaveMap, Cell, Contacts, CorePlugin, Driver, DriverAppExt, Dtype, Environment, Episode,
+        EpisodeEnded, FeatureKind, FeatureSpec, FeatureValue, Goal, InEnv, Lidar, ObservationFeatures, Outcome,
+        OverlayCanvas, Pose, Preset, SensorAppExt, SimTick, TickSystems,
     };
 }

@@ -120,9 +120,11 @@ impl CaveMap {
 
     /// Coordinates of every free cell, in row-major order.
     pub fn free_cells(&self) -> impl Iterator<Item = UVec2> + '_ {
-        self.cells.iter().enumerate().filter(|(_, c)| **c == Cell::Free).map(|(i, _)| {
-            UVec2::new(i as u32 % self.width, i as u32 / self.width)
-        })
+        self.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c == Cell::Free)
+            .map(|(i, _)| UVec2::new(i as u32 % self.width, i as u32 / self.width))
     }
 
     /// The goal cell, if the map has one.
@@ -158,11 +160,7 @@ impl CaveMap {
             return Err(MapError::NoFreeCell);
         }
         let (x, y) = (self.start.x, self.start.y);
-        if !(x.is_finite() && y.is_finite())
-            || x < 0.0
-            || y < 0.0
-            || x >= self.width as f32
-            || y >= self.height as f32
+        if !(x.is_finite() && y.is_finite()) || x < 0.0 || y < 0.0 || x >= self.width as f32 || y >= self.height as f32
         {
             return Err(MapError::BadStart { x, y, why: "outside the map" });
         }

@@ -1,7 +1,10 @@
 //! The tick: one schedule, one chained set of system sets.
 
 use bevy_app::{App, Plugin};
-use bevy_ecs::{prelude::*, schedule::{ScheduleLabel, SingleThreadedExecutor}};
+use bevy_ecs::{
+    prelude::*,
+    schedule::{ScheduleLabel, SingleThreadedExecutor},
+};
 
 use crate::{EpisodeEnded, Preset};
 

@@ -2,8 +2,8 @@
 //! master seed, a purpose and an index, so results never depend on thread count or on how many
 //! environments run side by side.
 
-use rand_chacha::ChaCha8Rng;
 use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 /// What a derived stream is for. Each purpose gets an independent stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

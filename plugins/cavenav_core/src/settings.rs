@@ -396,8 +396,8 @@ impl Preset {
 
     /// Parses a preset from TOML text; `path` names the source in errors.
     pub fn from_toml(text: &str, path: &str) -> Result<Self, SettingsError> {
-        let preset: Preset = toml::from_str(text)
-            .map_err(|e| SettingsError::Parse { path: path.into(), message: e.to_string() })?;
+        let preset: Preset =
+            toml::from_str(text).map_err(|e| SettingsError::Parse { path: path.into(), message: e.to_string() })?;
         preset.validate(path)?;
         Ok(preset)
     }
@@ -405,8 +405,7 @@ impl Preset {
     /// Reads and checks a preset file.
     pub fn load(path: &Path) -> Result<Self, SettingsError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| SettingsError::Io { path: shown.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Io { path: shown.clone(), source })?;
         let mut preset = Self::from_toml(&text, &shown)?;
         if preset.name.is_empty() {
             preset.name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();

@@ -39,10 +39,7 @@
 //!    place never touches anything, so the expert does not crash where it sees the wall.
 
 use bevy_ecs::prelude::*;
-use cavenav_core::{
-    Action, Agent, Camera, Episode, EpisodeStatus, Explore, InEnv, Lidar, Opening, Preset,
-    WallSide,
-};
+use cavenav_core::{Action, Agent, Camera, Episode, EpisodeStatus, Explore, InEnv, Lidar, Opening, Preset, WallSide};
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -104,11 +101,8 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
     let (mut sum_bearing, mut count, mut nearest) = (0.0f32, 0u32, f32::INFINITY);
     for col in 0..camera.width {
         let [r, g, _] = camera.pixel(col, row);
-        let a = if camera.width > 1 {
-            -c.fov_deg / 2.0 + col as f32 * c.fov_deg / (camera.width - 1) as f32
-        } else {
-            0.0
-        };
+        let a =
+            if camera.width > 1 { -c.fov_deg / 2.0 + col as f32 * c.fov_deg / (camera.width - 1) as f32 } else { 0.0 };
         let goal = r > g;
         let value = if goal { r } else { g };
         if value == 0 {
@@ -153,7 +147,11 @@ pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32
         let side = p.perp_dot(dir);
         let gap = r2 - side * side;
         let touch = (along - gap.max(0.0).sqrt()).max(0.0);
-        if along > 0.0 && along <= reach && gap > 0.0 { free.min(touch) } else { free }
+        if along > 0.0 && along <= reach && gap > 0.0 {
+            free.min(touch)
+        } else {
+            free
+        }
     })
 }
 
@@ -173,10 +171,7 @@ pub fn expert_action(
     scratch: &mut Perception,
 ) -> Action {
     let proposed = propose(lidar, camera, preset, scratch);
-    let reverses = matches!(
-        (previous, proposed),
-        (Action::Left, Action::Right) | (Action::Right, Action::Left)
-    );
+    let reverses = matches!((previous, proposed), (Action::Left, Action::Right) | (Action::Right, Action::Left));
     if !reverses {
         return guard_forward(proposed, scratch, preset, 0.0);
     }
@@ -223,11 +218,8 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset, width_slack: f
         return action;
     }
     // The wall point that blocks first is the one nearest ahead within the (widened) body's width.
-    let blocker = p
-        .walls
-        .iter()
-        .filter(|w| w.x > 0.0 && w.y.abs() < radius + width_slack)
-        .min_by(|a, b| a.x.total_cmp(&b.x));
+    let blocker =
+        p.walls.iter().filter(|w| w.x > 0.0 && w.y.abs() < radius + width_slack).min_by(|a, b| a.x.total_cmp(&b.x));
     match blocker {
         Some(w) if w.y > 0.0 => Action::Left,
         _ => Action::Right,
@@ -238,7 +230,13 @@ fn guard_forward(action: Action, p: &Perception, preset: &Preset, width_slack: f
 /// would bring the body, [`REFLEX_WIDTH_SLACK`] wider on each side, onto a wall, as this tick's
 /// LiDAR and camera show it, becomes the turn away from that wall. Every other action passes
 /// unchanged. `scratch` is reused between calls.
-pub fn contact_guard(action: Action, lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Perception) -> Action {
+pub fn contact_guard(
+    action: Action,
+    lidar: &Lidar,
+    camera: &Camera,
+    preset: &Preset,
+    scratch: &mut Perception,
+) -> Action {
     if action != Action::Forward {
         return action;
     }
@@ -324,12 +322,7 @@ fn turn_away(side: WallSide) -> Action {
 
 /// Heads for the farthest open space, preferring branches on the followed side (see the module
 /// doc, rule 3).
-fn explore_farthest(
-    scratch: &Perception,
-    preset: &Preset,
-    steps: i32,
-    steer: impl Fn(f32) -> Action,
-) -> Action {
+fn explore_farthest(scratch: &Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.explore_margin;
@@ -409,12 +402,7 @@ fn openings(reach: &[(f32, f32)], threshold: f32) -> impl Iterator<Item = (usize
 /// further with `wall_inset_deg`, wraps around corners toward that side, turns away from walls
 /// ahead, and goes straight to find a wall when none is near. Complete on caves without loops
 /// around islands.
-fn explore_wall(
-    scratch: &Perception,
-    preset: &Preset,
-    steps: i32,
-    steer: impl Fn(f32) -> Action,
-) -> Action {
+fn explore_wall(scratch: &Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.wall_margin;
@@ -422,16 +410,9 @@ fn explore_wall(
     let away = turn_away(settings.side);
     let look = settings.wall_lookahead;
     // Is there a wall on the followed side, near enough to follow?
-    let near_wall = scratch
-        .obstacles
-        .iter()
-        .any(|p| sign * p.y > 0.0 && p.length() <= inflated + settings.wall_search);
+    let near_wall = scratch.obstacles.iter().any(|p| sign * p.y > 0.0 && p.length() <= inflated + settings.wall_search);
     if !near_wall {
-        return if free_length(&scratch.obstacles, Vec2::X, inflated, look) >= look {
-            Action::Forward
-        } else {
-            away
-        };
+        return if free_length(&scratch.obstacles, Vec2::X, inflated, look) >= look { Action::Forward } else { away };
     }
     // The direction nearest the followed side along which the body, kept `wall_margin` off the
     // walls, can go `wall_lookahead` cells; then `wall_inset_deg` further inside, within that

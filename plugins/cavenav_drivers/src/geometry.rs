@@ -71,7 +71,11 @@ fn segment_cell_dist2(a: Vec2, b: Vec2, cx: i32, cy: i32) -> f32 {
 #[inline]
 pub(crate) fn floor_i32(x: f32) -> i32 {
     let t = x as i32;
-    if (t as f32) > x { t - 1 } else { t }
+    if (t as f32) > x {
+        t - 1
+    } else {
+        t
+    }
 }
 
 /// The range of cell indices whose unit interval meets `[lo, hi]`.

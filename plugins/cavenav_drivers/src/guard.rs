@@ -6,7 +6,7 @@ use bevy_ecs::prelude::*;
 use cavenav_core::{Action, Agent, Camera, Episode, EpisodeStatus, InEnv, Lidar, Preset, SimTick, TickSystems};
 use rayon::prelude::*;
 
-use crate::{Perception, contact_guard};
+use crate::{contact_guard, Perception};
 
 /// Marks the agents whose actions the contact guard checks.
 #[derive(Component, Clone, Copy, Debug, Default)]
@@ -69,7 +69,10 @@ mod tests {
         let rays = preset.lidar.rays as usize;
         let ranges = (0..rays).map(|i| if i == rays / 2 || i + 1 == rays / 2 { 1.05 } else { 6.0 }).collect();
         let (w, h) = (preset.camera.width, preset.camera.height);
-        (Lidar { ranges, hit_goal: vec![false; rays] }, Camera { width: w, height: h, pixels: vec![0; (w * h * 3) as usize] })
+        (
+            Lidar { ranges, hit_goal: vec![false; rays] },
+            Camera { width: w, height: h, pixels: vec![0; (w * h * 3) as usize] },
+        )
     }
 
     #[test]

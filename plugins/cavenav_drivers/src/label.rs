@@ -3,8 +3,7 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Camera, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, Preset, SimTick,
-    TickSystems,
+    Action, Agent, Camera, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, Preset, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 

@@ -95,7 +95,8 @@ mod tests {
 
     fn spawn_env(app: &mut App, slot: u32, map: cavenav_core::CaveMap, driver: &str) -> (Entity, Entity) {
         let pose = Pose { position: map.start, heading_deg: map.start_heading_deg };
-        let episode = Episode { index: 0, seed: 7, max_steps: 2000, status: EpisodeStatus::Running, ..Default::default() };
+        let episode =
+            Episode { index: 0, seed: 7, max_steps: 2000, status: EpisodeStatus::Running, ..Default::default() };
         let env = app.world_mut().spawn((Environment { slot }, map, episode)).id();
         let agent = app.world_mut().spawn((Agent, InEnv(env), pose, Action::Forward)).id();
         if driver != "none" {
@@ -183,9 +184,8 @@ mod tests {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut app = test_app();
-                let agents: Vec<Entity> = (0..12)
-                    .map(|s| spawn_env(&mut app, s as u32, test_maps::winding(s), ORACLE).1)
-                    .collect();
+                let agents: Vec<Entity> =
+                    (0..12).map(|s| spawn_env(&mut app, s as u32, test_maps::winding(s), ORACLE).1).collect();
                 let mut trace = Vec::new();
                 for _ in 0..200 {
                     tick(&mut app);

@@ -29,10 +29,7 @@
 use std::collections::BTreeMap;
 
 use bevy_ecs::prelude::*;
-use cavenav_core::{
-    Action, Agent, AgentSettings, CaveMap, Environment, Episode, EpisodeStatus, InEnv, Pose,
-    Preset,
-};
+use cavenav_core::{Action, Agent, AgentSettings, CaveMap, Environment, Episode, EpisodeStatus, InEnv, Pose, Preset};
 use glam::Vec2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -167,36 +164,24 @@ impl OraclePlan {
     /// failure is recorded in [`OraclePlan::failure`], never panics.
     pub fn plan(map: &CaveMap, start: Vec2, agent: &AgentSettings, config: &OracleConfig) -> Self {
         let goal_centre = map.goal().map(|g| g.as_vec2() + Vec2::splat(0.5));
-        let planned = config.validate(agent).and_then(|()| {
-            match plan_path(map, start, &config.plan_settings(agent)) {
-                Err(PlanError::Unreachable { .. }) if config.narrow_margin < config.margin => {
-                    plan_path(map, start, &config.narrow_plan_settings(agent))
-                        .map(|path| (path, config.narrow_lane_half_width))
-                }
-                other => other.map(|path| (path, config.lane_half_width)),
+        let planned = config.validate(agent).and_then(|()| match plan_path(map, start, &config.plan_settings(agent)) {
+            Err(PlanError::Unreachable { .. }) if config.narrow_margin < config.margin => {
+                plan_path(map, start, &config.narrow_plan_settings(agent))
+                    .map(|path| (path, config.narrow_lane_half_width))
             }
+            other => other.map(|path| (path, config.lane_half_width)),
         });
         match planned {
             Ok((waypoints, lane)) => Self::from_waypoints(waypoints, goal_centre, lane),
-            Err(failure) => Self {
-                failure: Some(failure),
-                ..Self::from_waypoints(Vec::new(), goal_centre, config.lane_half_width)
-            },
+            Err(failure) => {
+                Self { failure: Some(failure), ..Self::from_waypoints(Vec::new(), goal_centre, config.lane_half_width) }
+            }
         }
     }
 
     /// A plan along given waypoints (the first is where the agent stands).
     pub fn from_waypoints(waypoints: Vec<Vec2>, goal_centre: Option<Vec2>, lane_half_width: f32) -> Self {
-        Self {
-            episode: 0,
-            seed: 0,
-            waypoints,
-            next: 1,
-            aligned: false,
-            goal_centre,
-            lane_half_width,
-            failure: None,
-        }
+        Self { episode: 0, seed: 0, waypoints, next: 1, aligned: false, goal_centre, lane_half_width, failure: None }
     }
 
     /// The same plan, tagged with the episode it belongs to.
@@ -240,13 +225,21 @@ fn bearing(v: Vec2) -> f32 {
 #[inline]
 fn heading_error(heading: f32, target: f32) -> f32 {
     let d = (heading - target).rem_euclid(360.0);
-    if d > 180.0 { d - 360.0 } else { d }
+    if d > 180.0 {
+        d - 360.0
+    } else {
+        d
+    }
 }
 
 /// The turn that reduces a heading error (Left decreases the heading).
 #[inline]
 fn turn_toward(error: f32) -> Action {
-    if error > 0.0 { Action::Left } else { Action::Right }
+    if error > 0.0 {
+        Action::Left
+    } else {
+        Action::Right
+    }
 }
 
 /// The oracle's action for an agent at `pose` following `plan` (advancing the plan's progress).

@@ -143,13 +143,7 @@ pub fn plan_path(map: &CaveMap, start: Vec2, settings: &PlanSettings) -> Result<
     if point_cell_dist2(start, goal.x as i32, goal.y as i32) < settings.radius * settings.radius {
         return Ok(vec![start]);
     }
-    let unreachable = PlanError::Unreachable {
-        x: start.x,
-        y: start.y,
-        goal_x: goal.x,
-        goal_y: goal.y,
-        clearance,
-    };
+    let unreachable = PlanError::Unreachable { x: start.x, y: start.y, goal_x: goal.x, goal_y: goal.y, clearance };
     let mut lattice = Lattice::new(map, settings)?;
     // The first leg keeps what clearance the start has, up to the full clearance.
     let first_radius = start_clearance.min(clearance);

@@ -204,6 +204,3 @@ pub fn simulate(
     }
     SimRun { end: SimEnd::Timeout, turns, forwards, min_gap }
 }
-
-
-

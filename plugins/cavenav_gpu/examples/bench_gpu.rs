@@ -35,7 +35,10 @@ fn args() -> Result<Args, String> {
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
         match flag.as_str() {
             "--agents" => {
-                out.agents = value.split(',').map(|v| v.trim().parse().map_err(|e| format!("--agents {v}: {e}"))).collect::<Result<_, _>>()?
+                out.agents = value
+                    .split(',')
+                    .map(|v| v.trim().parse().map_err(|e| format!("--agents {v}: {e}")))
+                    .collect::<Result<_, _>>()?
             }
             "--seconds" => out.seconds = value.parse().map_err(|e| format!("--seconds {value}: {e}"))?,
             other => return Err(format!("unknown flag {other} (expected --agents, --seconds)")),
@@ -67,7 +70,10 @@ fn agents(maps: &[CaveMap], n: usize) -> Vec<AgentPose> {
             let free: Vec<_> = map.free_cells().collect();
             let cell = free[((unit() * free.len() as f32) as usize).min(free.len() - 1)];
             let position = cell.as_vec2() + Vec2::new(unit(), unit());
-            AgentPose { map: (i % maps.len()) as u32, pose: Pose { position, heading_deg: (unit() * 72.0).floor() * 5.0 } }
+            AgentPose {
+                map: (i % maps.len()) as u32,
+                pose: Pose { position, heading_deg: (unit() * 72.0).floor() * 5.0 },
+            }
         })
         .collect()
 }
@@ -143,11 +149,13 @@ fn main() {
         let mut lidars = vec![Lidar::default(); n];
         let mut cameras = vec![Camera::default(); n];
         let cpu_tick = |batch: &[AgentPose], lidars: &mut [Lidar], cameras: &mut [Camera]| {
-            batch.par_iter().zip(lidars.par_iter_mut().zip(cameras.par_iter_mut())).with_min_len(8).for_each(|(a, (l, c))| {
-                let map = &maps[a.map as usize];
-                scanner.scan(map, &a.pose, l);
-                renderer.render(map, &a.pose, c);
-            });
+            batch.par_iter().zip(lidars.par_iter_mut().zip(cameras.par_iter_mut())).with_min_len(8).for_each(
+                |(a, (l, c))| {
+                    let map = &maps[a.map as usize];
+                    scanner.scan(map, &a.pose, l);
+                    renderer.render(map, &a.pose, c);
+                },
+            );
         };
         cpu_tick(&batch, &mut lidars, &mut cameras);
         let cpu = timed(args.seconds, || {

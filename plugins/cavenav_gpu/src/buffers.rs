@@ -36,7 +36,9 @@ impl Growable {
         // Ask for the doubled size when the limits allow it, else for exactly what is needed.
         let buffer = match gpu.buffer(self.what, doubled, self.usage) {
             Ok(b) => b,
-            Err(GpuError::TooLarge { .. } | GpuError::OutOfMemory { .. }) => gpu.buffer(self.what, bytes, self.usage)?,
+            Err(GpuError::TooLarge { .. } | GpuError::OutOfMemory { .. }) => {
+                gpu.buffer(self.what, bytes, self.usage)?
+            }
             Err(e) => return Err(e),
         };
         self.buffer = buffer;

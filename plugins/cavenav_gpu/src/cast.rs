@@ -155,7 +155,8 @@ impl GpuSensors {
         }
         self.sync_maps(maps)?;
         let want = Want { lidar: !lidars.is_empty(), camera: !cameras.is_empty() };
-        let mut outputs: Vec<(Option<&mut Lidar>, Option<&mut Camera>)> = (0..agents.len()).map(|_| (None, None)).collect();
+        let mut outputs: Vec<(Option<&mut Lidar>, Option<&mut Camera>)> =
+            (0..agents.len()).map(|_| (None, None)).collect();
         for (out, lidar) in outputs.iter_mut().zip(lidars.iter_mut()) {
             out.0 = Some(lidar);
         }

@@ -183,7 +183,9 @@ pub(crate) fn open(options: &GpuOptions) -> Result<Gpu, GpuError> {
     .map_err(|e| GpuError::RequestDevice { adapter: summary.to_string(), reason: e.to_string() })?;
     let fault = Fault::default();
     let lost = fault.clone();
-    device.set_device_lost_callback(move |reason, message| lost.set(GpuError::DeviceLost(format!("{reason:?}: {message}"))));
+    device.set_device_lost_callback(move |reason, message| {
+        lost.set(GpuError::DeviceLost(format!("{reason:?}: {message}")))
+    });
     // wgpu's default handler panics on an error outside a scope: record it instead, and let the
     // next call report it.
     let uncaptured = fault.clone();
@@ -215,7 +217,11 @@ pub(crate) fn open(options: &GpuOptions) -> Result<Gpu, GpuError> {
 /// `VULKAN | GL`, for messages.
 fn backend_names(backends: wgpu::Backends) -> String {
     let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
-    if names.is_empty() { "no backend".into() } else { names.join(" | ") }
+    if names.is_empty() {
+        "no backend".into()
+    } else {
+        names.join(" | ")
+    }
 }
 
 fn request_adapter(options: &GpuOptions, backends: wgpu::Backends) -> Result<wgpu::Adapter, String> {
@@ -319,9 +325,7 @@ impl Gpu {
         let poll = self.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(self.timeout) });
         match poll {
             Ok(_) => self.check_alive(),
-            Err(wgpu::PollError::Timeout) => {
-                Err(GpuError::Timeout { during, seconds: self.timeout.as_secs() })
-            }
+            Err(wgpu::PollError::Timeout) => Err(GpuError::Timeout { during, seconds: self.timeout.as_secs() }),
             Err(e) => Err(GpuError::DeviceLost(e.to_string())),
         }
     }

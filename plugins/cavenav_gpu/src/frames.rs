@@ -54,9 +54,14 @@ impl GpuSensors {
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         let row_bytes = (width * TEXEL_BYTES).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
         let read_bytes = u64::from(row_bytes) * u64::from(size.height);
-        let read = self.gpu.buffer("frame readback", read_bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
+        let read = self.gpu.buffer(
+            "frame readback",
+            read_bytes,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        )?;
         let params = [width, height, cam_words, 0, count, 0, 0, 0];
-        let params_buf = self.gpu.buffer("frame parameters", 32, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)?;
+        let params_buf =
+            self.gpu.buffer("frame parameters", 32, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)?;
         self.gpu.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(&params));
         let bind_group = self.frames.bind(
             &self.gpu,
@@ -67,18 +72,31 @@ impl GpuSensors {
                 wgpu::BindingResource::TextureView(&view),
             ],
         )?;
-        let mut encoder = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frames") });
+        let mut encoder =
+            self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frames") });
         {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("expand frames"), timestamp_writes: None });
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("expand frames"),
+                timestamp_writes: None,
+            });
             pass.set_pipeline(&self.frames.pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(width.div_ceil(8), size.height.div_ceil(8), 1);
         }
         encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
             wgpu::TexelCopyBufferInfo {
                 buffer: &read,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes), rows_per_image: Some(size.height) },
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row_bytes),
+                    rows_per_image: Some(size.height),
+                },
             },
             size,
         );

@@ -315,8 +315,9 @@ mod tests {
         let p = only_lidar.pass(0, 3, 3, true, true);
         assert_eq!((p.lidar_rays, p.cam_width, p.cam_words), (20, 0, 0));
         // Odd image sizes round the words up.
-        let odd = CameraRenderer::new(&CameraSettings { width: 5, height: 3, background_rows: 1, ..Default::default() })
-            .unwrap();
+        let odd =
+            CameraRenderer::new(&CameraSettings { width: 5, height: 3, background_rows: 1, ..Default::default() })
+                .unwrap();
         assert_eq!(SensorLayout::new(None, Some(&odd)).unwrap().cam_words(), 12);
     }
 

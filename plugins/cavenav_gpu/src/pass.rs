@@ -127,14 +127,16 @@ impl GpuSensors {
     fn record(&self, params: &PassParams, grid: (u32, u32), out: &Outputs) -> Result<wgpu::CommandBuffer, GpuError> {
         let bind_group = self.bind_group.as_ref().ok_or_else(|| GpuError::BadRequest("no bind group".into()))?;
         self.gpu.queue.write_buffer(&self.params, 0, bytemuck::cast_slice(&params.words()));
-        let mut encoder = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cast") });
+        let mut encoder =
+            self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cast") });
         {
             let timestamp_writes = self.timestamps.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
                 query_set: &t.set,
                 beginning_of_pass_write_index: Some(0),
                 end_of_pass_write_index: Some(1),
             });
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cast sensors"), timestamp_writes });
+            let mut pass = encoder
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cast sensors"), timestamp_writes });
             pass.set_pipeline(&self.caster.pipeline);
             pass.set_bind_group(0, bind_group, &[]);
             pass.dispatch_workgroups(grid.0, grid.1, 1);
@@ -142,10 +144,22 @@ impl GpuSensors {
         // Only the consumed agents' readings leave the GPU.
         let (lidar, camera) = (out.lidar_span(), out.camera_span());
         if out.lidar_read() > 0 {
-            encoder.copy_buffer_to_buffer(self.lidar_out.buffer(), lidar.start, self.lidar_read.buffer(), 0, out.lidar_read());
+            encoder.copy_buffer_to_buffer(
+                self.lidar_out.buffer(),
+                lidar.start,
+                self.lidar_read.buffer(),
+                0,
+                out.lidar_read(),
+            );
         }
         if out.camera_read() > 0 {
-            encoder.copy_buffer_to_buffer(self.camera_out.buffer(), camera.start, self.camera_read.buffer(), 0, out.camera_read());
+            encoder.copy_buffer_to_buffer(
+                self.camera_out.buffer(),
+                camera.start,
+                self.camera_read.buffer(),
+                0,
+                out.camera_read(),
+            );
         }
         if let Some(t) = self.timestamps.as_ref() {
             encoder.resolve_query_set(&t.set, 0..2, &t.resolve, 0);
@@ -167,7 +181,12 @@ impl GpuSensors {
     }
 
     /// Cuts the mapped results into one [`Reading`] per agent and hands them to `sink`.
-    fn deliver(&self, params: &PassParams, out: &Outputs, sink: &mut dyn FnMut(usize, &[Reading<'_>])) -> Result<(), GpuError> {
+    fn deliver(
+        &self,
+        params: &PassParams,
+        out: &Outputs,
+        sink: &mut dyn FnMut(usize, &[Reading<'_>]),
+    ) -> Result<(), GpuError> {
         let view = |bytes: u64, buffer: &wgpu::Buffer| -> Result<Option<wgpu::BufferView>, GpuError> {
             if bytes == 0 {
                 return Ok(None);

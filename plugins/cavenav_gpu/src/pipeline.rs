@@ -43,14 +43,21 @@ pub(crate) struct Kernel {
 
 impl Kernel {
     /// Compiles `source` and builds the pipeline of `entry` with bindings `binds` (0, 1, ...).
-    pub(crate) fn new(gpu: &Gpu, label: &'static str, source: &str, entry: &str, binds: &[Bind]) -> Result<Self, GpuError> {
+    pub(crate) fn new(
+        gpu: &Gpu,
+        label: &'static str,
+        source: &str,
+        entry: &str,
+        binds: &[Bind],
+    ) -> Result<Self, GpuError> {
         gpu.scoped(label, 0, |device| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
                 source: wgpu::ShaderSource::Wgsl(source.into()),
             });
             let entries: Vec<_> = binds.iter().enumerate().map(|(i, b)| layout_entry(i as u32, *b)).collect();
-            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &entries });
+            let layout = device
+                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &entries });
             let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some(label),
                 bind_group_layouts: &[Some(&layout)],
@@ -69,14 +76,23 @@ impl Kernel {
     }
 
     /// A bind group of `resources`, in binding order.
-    pub(crate) fn bind(&self, gpu: &Gpu, label: &'static str, resources: &[wgpu::BindingResource<'_>]) -> Result<wgpu::BindGroup, GpuError> {
+    pub(crate) fn bind(
+        &self,
+        gpu: &Gpu,
+        label: &'static str,
+        resources: &[wgpu::BindingResource<'_>],
+    ) -> Result<wgpu::BindGroup, GpuError> {
         let entries: Vec<_> = resources
             .iter()
             .enumerate()
             .map(|(i, r)| wgpu::BindGroupEntry { binding: i as u32, resource: r.clone() })
             .collect();
         gpu.scoped(label, 0, |device| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &self.layout, entries: &entries })
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &self.layout,
+                entries: &entries,
+            })
         })
     }
 }
@@ -84,7 +100,13 @@ impl Kernel {
 /// The caster: params, tables, maps, cells, agents, LiDAR out, camera out.
 pub(crate) fn caster(gpu: &Gpu) -> Result<Kernel, GpuError> {
     use Bind::*;
-    Kernel::new(gpu, "cavenav caster", CASTER_SOURCE, "cast_sensors", &[Uniform, Read, Read, Read, Read, ReadWrite, ReadWrite])
+    Kernel::new(
+        gpu,
+        "cavenav caster",
+        CASTER_SOURCE,
+        "cast_sensors",
+        &[Uniform, Read, Read, Read, Read, ReadWrite, ReadWrite],
+    )
 }
 
 /// The frame expander: params, camera words, RGBA atlas.
@@ -142,7 +164,8 @@ fn divide(@builtin(global_invocation_id) g: vec3<u32>) {
                 let (r1, r2) = (next(), next());
                 let unit = |r: u64| (r >> 40) as f32 / (1u64 << 24) as f32;
                 // A normal float with a random mantissa and an exponent in 2^-60 .. 2^59.
-                let normal = |r: u64| f32::from_bits((r as u32 & 0x007f_ffff) | ((((r >> 32) as u32 % 120) + 67) << 23));
+                let normal =
+                    |r: u64| f32::from_bits((r as u32 & 0x007f_ffff) | ((((r >> 32) as u32 % 120) + 67) << 23));
                 match i % 4 {
                     0 => [1.0, unit(r1).max(1e-30)],
                     1 => [unit(r1) * 20.0, 0.1 + unit(r2) * 50.0],

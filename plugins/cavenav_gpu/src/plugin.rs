@@ -240,7 +240,8 @@ pub fn cast_sensors_on_gpu(
         .filter_map(|(env, pose, driver, declared, labelled, l, c)| {
             let (_, environment, map, episode) = envs.get(env.0).ok()?;
             (episode.status == EpisodeStatus::Running).then(|| {
-                let wanted = consumers.rules.readback(everyone, consumers.by_driver(driver), labelled, declared.copied());
+                let wanted =
+                    consumers.rules.readback(everyone, consumers.by_driver(driver), labelled, declared.copied());
                 let (l, c) = (l.filter(|_| lidar.is_some()), c.filter(|_| camera.is_some()));
                 Work {
                     agent: AgentPose { map: environment.slot, pose: *pose },

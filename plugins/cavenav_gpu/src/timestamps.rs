@@ -21,7 +21,11 @@ impl Timestamps {
         }
         use wgpu::BufferUsages as U;
         let set = gpu.scoped("timestamp queries", 16, |d| {
-            d.create_query_set(&wgpu::QuerySetDescriptor { label: Some("cast timestamps"), ty: wgpu::QueryType::Timestamp, count: 2 })
+            d.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("cast timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            })
         })?;
         let resolve = gpu.buffer("timestamp resolve", 16, U::QUERY_RESOLVE | U::COPY_SRC)?;
         let read = gpu.buffer("timestamp readback", 16, U::MAP_READ | U::COPY_DST)?;
@@ -43,4 +47,3 @@ impl Timestamps {
         Ok((ns > 0.0).then(|| Duration::from_nanos(ns as u64)))
     }
 }
-

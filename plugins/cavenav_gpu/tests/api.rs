@@ -40,7 +40,8 @@ fn frames_through_the_texture_match_the_cast() {
         assert_eq!(frame.as_raw(), &camera.pixels, "agent {i}");
     }
     // Through several dispatches too (each atlas holds one dispatch's images).
-    let mut split = GpuSensors::with_options(&GpuOptions { max_agents_per_pass: Some(9), ..Default::default() }).unwrap();
+    let mut split =
+        GpuSensors::with_options(&GpuOptions { max_agents_per_pass: Some(9), ..Default::default() }).unwrap();
     split.configure(Some(&l), Some(&c)).unwrap();
     split.upload_map(0, &map).unwrap();
     assert_eq!(split.frames(&batch[..40]).unwrap(), frames[..40]);
@@ -119,7 +120,8 @@ fn bad_requests_are_named() {
 fn only_the_readback_ranges_leave_the_gpu() {
     let Some(mut whole) = gpu_or_skip("only_the_readback_ranges_leave_the_gpu") else { return };
     // Several dispatches, so the ranges cut across passes.
-    let mut split = GpuSensors::with_options(&GpuOptions { max_agents_per_pass: Some(6), ..Default::default() }).unwrap();
+    let mut split =
+        GpuSensors::with_options(&GpuOptions { max_agents_per_pass: Some(6), ..Default::default() }).unwrap();
     let (l, c) = paper_tables();
     let map = pillar_map();
     let batch = agents(&map, 40, 6);
@@ -179,5 +181,8 @@ fn buffers_above_the_device_limit_are_named() {
     let many = agents(&map, 8192, 8);
     let err = gpu.cast_each(&many, Want::BOTH, |_, _| {}).unwrap_err();
     assert!(err.is_out_of_memory(), "{err}");
-    assert_eq!(err.to_string(), "agents needs a buffer of 262144 bytes but the GPU allows at most 65536 bytes per buffer");
+    assert_eq!(
+        err.to_string(),
+        "agents needs a buffer of 262144 bytes but the GPU allows at most 65536 bytes per buffer"
+    );
 }

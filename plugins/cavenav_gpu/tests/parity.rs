@@ -71,7 +71,13 @@ fn maps() -> Vec<CaveMap> {
 }
 
 /// Casts `agents` on both backends and tallies the differences.
-fn compare(gpu: &mut GpuSensors, maps: &[CaveMap], agents: &[AgentPose], lidar: &LidarScanner, camera: &CameraRenderer) -> Tally {
+fn compare(
+    gpu: &mut GpuSensors,
+    maps: &[CaveMap],
+    agents: &[AgentPose],
+    lidar: &LidarScanner,
+    camera: &CameraRenderer,
+) -> Tally {
     gpu.configure(Some(lidar), Some(camera)).unwrap();
     let refs: Vec<&CaveMap> = maps.iter().collect();
     let mut lidars = vec![Lidar::default(); agents.len()];
@@ -119,7 +125,15 @@ fn other_settings_are_bit_identical_too() {
         // Odd sizes (a row that is not whole words, an odd centre), a long range, a wide fan.
         (
             LidarSettings { rays: 37, fov_deg: 360.0, max_range: 30.0, normaliser: 30.0 },
-            CameraSettings { width: 33, height: 21, fov_deg: 90.0, max_range: 25.0, wall_scale: 40.0, background_edge: 80.0, background_rows: 7 },
+            CameraSettings {
+                width: 33,
+                height: 21,
+                fov_deg: 90.0,
+                max_range: 25.0,
+                wall_scale: 40.0,
+                background_edge: 80.0,
+                background_rows: 7,
+            },
         ),
         // One ray, one column: straight ahead.
         (
@@ -185,7 +199,10 @@ fn exact_corners_axes_and_boundaries_are_bit_identical() {
                 for (fx, fy) in [(0.5, 0.5), (0.0, 0.0), (0.5, 0.0), (0.0, 0.5)] {
                     for heading in [0.0, 90.0, -90.0, 180.0, 45.0] {
                         let position = glam::Vec2::new(x as f32 + fx, y as f32 + fy);
-                        agents.push(AgentPose { map: m as u32, pose: cavenav_core::Pose { position, heading_deg: heading } });
+                        agents.push(AgentPose {
+                            map: m as u32,
+                            pose: cavenav_core::Pose { position, heading_deg: heading },
+                        });
                     }
                 }
             }
@@ -202,5 +219,6 @@ fn exact_corners_axes_and_boundaries_are_bit_identical() {
         })
         .count();
     assert!(corners > 1000, "only {corners} corner hits");
-    compare(&mut gpu, &maps, &agents, &lidar, &camera).assert_identical(&format!("exact cases ({corners} corner hits)"));
+    compare(&mut gpu, &maps, &agents, &lidar, &camera)
+        .assert_identical(&format!("exact cases ({corners} corner hits)"));
 }

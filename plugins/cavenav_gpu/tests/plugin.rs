@@ -174,7 +174,8 @@ fn consumers_app(app: &mut App, agents: &[(Option<&str>, Option<SensorReadback>)
     agents
         .iter()
         .map(|(driver, declared)| {
-            let mut agent = app.world_mut().spawn((Agent, InEnv(env), poses.pose(&map), Lidar::default(), Camera::default()));
+            let mut agent =
+                app.world_mut().spawn((Agent, InEnv(env), poses.pose(&map), Lidar::default(), Camera::default()));
             if let Some(r) = declared {
                 agent.insert(*r);
             }

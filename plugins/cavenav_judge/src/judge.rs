@@ -3,8 +3,7 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, Contacts, Episode, EpisodeEnded, EpisodeStatus, InEnv, Outcome, Preset, SimTick,
-    TickSystems,
+    Action, Agent, Contacts, Episode, EpisodeEnded, EpisodeStatus, InEnv, Outcome, Preset, SimTick, TickSystems,
 };
 
 /// Every episode that ended since the runner last drained it, in the order they ended.

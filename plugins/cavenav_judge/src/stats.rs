@@ -75,8 +75,8 @@ impl SuiteSummary {
         }
         steps.sort_unstable();
         let n = results.len() as u64;
-        let mean_steps_success = (!steps.is_empty())
-            .then(|| steps.iter().map(|&s| s as f64).sum::<f64>() / steps.len() as f64);
+        let mean_steps_success =
+            (!steps.is_empty()).then(|| steps.iter().map(|&s| s as f64).sum::<f64>() / steps.len() as f64);
         let median_steps_success = (!steps.is_empty()).then(|| {
             let m = steps.len() / 2;
             if steps.len() % 2 == 1 {

@@ -4,14 +4,12 @@
 //!
 //! `cargo run -p cavenav_physics --release --example step_timing [steps]`
 
-
 use bevy_app::App;
 use cavenav_core::{
-    Action, Agent, AgentSettings, Cell, Contacts, CorePlugin, Environment, Episode, EpisodeStatus,
-    InEnv, Pose, SimTick,
+    Action, Agent, AgentSettings, Cell, Contacts, CorePlugin, Environment, Episode, EpisodeStatus, InEnv, Pose, SimTick,
 };
 use cavenav_physics::colliders::merge_wall_cells;
-use cavenav_physics::{PhysicsPlugin, PhysicsWorld, integrate};
+use cavenav_physics::{integrate, PhysicsPlugin, PhysicsWorld};
 use std::time::Instant;
 
 /// Steps timed per batch; the median is over batches, each reported per step.
@@ -23,10 +21,7 @@ fn median(values: &mut [f64]) -> f64 {
 }
 
 fn main() {
-    let steps: usize = std::env::args()
-        .nth(1)
-        .and_then(|a| a.parse().ok())
-        .unwrap_or(400_000);
+    let steps: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(400_000);
     let settings = AgentSettings::default();
 
     let (mut cells, mut rects) = (0usize, 0usize);
@@ -43,10 +38,7 @@ fn main() {
     );
 
     let map = winding_like_map(3);
-    let start = Pose {
-        position: map.start,
-        heading_deg: map.start_heading_deg,
-    };
+    let start = Pose { position: map.start, heading_deg: map.start_heading_deg };
     let mut build_ns: Vec<f64> = (0..200)
         .map(|_| {
             let t = Instant::now();
@@ -55,10 +47,7 @@ fn main() {
             t.elapsed().as_nanos() as f64
         })
         .collect();
-    println!(
-        "build a world (seed 3): median {:.1} us",
-        median(&mut build_ns) / 1000.0
-    );
+    println!("build a world (seed 3): median {:.1} us", median(&mut build_ns) / 1000.0);
 
     let mut world = PhysicsWorld::build(&map, &start, settings.radius).expect("valid map");
     // Precompute the drive so the timing holds only the physics step.
@@ -67,18 +56,10 @@ fn main() {
     // would touch a wall is recorded (it is timed like any other) and replaced by a left turn.
     let mut pose = start;
     for step in 0..steps {
-        let action = if step % 23 < 3 {
-            Action::Right
-        } else {
-            Action::Forward
-        };
+        let action = if step % 23 < 3 { Action::Right } else { Action::Forward };
         let next = integrate(&pose, action, &settings);
         poses.push(next);
-        pose = if world.step(next).expect("finite").wall {
-            integrate(&pose, Action::Left, &settings)
-        } else {
-            next
-        };
+        pose = if world.step(next).expect("finite").wall { integrate(&pose, Action::Left, &settings) } else { next };
     }
     let mut world = PhysicsWorld::build(&map, &start, settings.radius).expect("valid map");
     let mut contacts = 0usize;
@@ -116,18 +97,10 @@ fn time_plugin_ticks(envs: usize, ticks: usize) -> f64 {
     app.add_plugins((CorePlugin, PhysicsPlugin));
     for slot in 0..envs {
         let map = winding_like_map(slot as u64);
-        let start = Pose {
-            position: map.start,
-            heading_deg: map.start_heading_deg,
-        };
-        let episode = Episode {
-            status: EpisodeStatus::Running,
-            ..Default::default()
-        };
+        let start = Pose { position: map.start, heading_deg: map.start_heading_deg };
+        let episode = Episode { status: EpisodeStatus::Running, ..Default::default() };
         let world = app.world_mut();
-        let env = world
-            .spawn((Environment { slot: slot as u32 }, map, episode))
-            .id();
+        let env = world.spawn((Environment { slot: slot as u32 }, map, episode)).id();
         world.spawn((Agent, InEnv(env), start, Action::Left, Contacts::default()));
     }
     app.world_mut().run_schedule(SimTick); // builds the worlds

@@ -123,10 +123,7 @@ pub fn merge_wall_cells(map: &CaveMap) -> Vec<CellRect> {
             for row in y..y_end {
                 covered[row * w + x..row * w + x_end].fill(true);
             }
-            rects.push(CellRect {
-                min: IVec2::new(x as i32, y as i32),
-                max: IVec2::new(x_end as i32, y_end as i32),
-            });
+            rects.push(CellRect { min: IVec2::new(x as i32, y as i32), max: IVec2::new(x_end as i32, y_end as i32) });
             x = x_end;
         }
     }
@@ -138,22 +135,10 @@ pub fn merge_wall_cells(map: &CaveMap) -> Vec<CellRect> {
 pub fn boundary_rects(width: u32, height: u32, thickness: i32) -> [CellRect; 4] {
     let (w, h, t) = (width as i32, height as i32, thickness);
     [
-        CellRect {
-            min: IVec2::new(-t, -t),
-            max: IVec2::new(0, h + t),
-        },
-        CellRect {
-            min: IVec2::new(w, -t),
-            max: IVec2::new(w + t, h + t),
-        },
-        CellRect {
-            min: IVec2::new(0, -t),
-            max: IVec2::new(w, 0),
-        },
-        CellRect {
-            min: IVec2::new(0, h),
-            max: IVec2::new(w, h + t),
-        },
+        CellRect { min: IVec2::new(-t, -t), max: IVec2::new(0, h + t) },
+        CellRect { min: IVec2::new(w, -t), max: IVec2::new(w + t, h + t) },
+        CellRect { min: IVec2::new(0, -t), max: IVec2::new(w, 0) },
+        CellRect { min: IVec2::new(0, h), max: IVec2::new(w, h + t) },
     ]
 }
 
@@ -171,17 +156,11 @@ pub struct MapColliders {
 pub fn insert_map_colliders(map: &CaveMap, colliders: &mut ColliderSet) -> MapColliders {
     let rects = merge_wall_cells(map);
     let boundary = boundary_rects(map.width(), map.height(), BOUNDARY_THICKNESS);
-    let walls = rects
-        .iter()
-        .chain(boundary.iter())
-        .map(|rect| colliders.insert(rect.collider(ColliderTag::Wall)))
-        .collect();
+    let walls =
+        rects.iter().chain(boundary.iter()).map(|rect| colliders.insert(rect.collider(ColliderTag::Wall))).collect();
     let goal = map.goal().map(|cell| {
         let min = cell.as_ivec2();
-        let rect = CellRect {
-            min,
-            max: min + IVec2::ONE,
-        };
+        let rect = CellRect { min, max: min + IVec2::ONE };
         colliders.insert(rect.collider(ColliderTag::Goal))
     });
     MapColliders { walls, goal }
@@ -197,27 +176,14 @@ mod tests {
     fn assert_exact_cover(map: &CaveMap, rects: &[CellRect]) {
         for y in 0..map.height() as i32 {
             for x in 0..map.width() as i32 {
-                let hits = rects
-                    .iter()
-                    .filter(|r| r.contains(IVec2::new(x, y)))
-                    .count();
+                let hits = rects.iter().filter(|r| r.contains(IVec2::new(x, y))).count();
                 let expected = usize::from(map.get(x, y) == Cell::Wall);
-                assert_eq!(
-                    hits,
-                    expected,
-                    "cell ({x}, {y}) is {:?}, in {hits} rectangles",
-                    map.get(x, y)
-                );
+                assert_eq!(hits, expected, "cell ({x}, {y}) is {:?}, in {hits} rectangles", map.get(x, y));
             }
         }
         for r in rects {
             assert!(r.min.cmpge(IVec2::ZERO).all(), "{r:?} leaves the grid");
-            assert!(
-                r.max
-                    .cmple(IVec2::new(map.width() as i32, map.height() as i32))
-                    .all(),
-                "{r:?}"
-            );
+            assert!(r.max.cmple(IVec2::new(map.width() as i32, map.height() as i32)).all(), "{r:?}");
         }
     }
 
@@ -228,16 +194,9 @@ mod tests {
             let rects = merge_wall_cells(&map);
             assert_exact_cover(&map, &rects);
             let walls = map.cells().iter().filter(|c| **c == Cell::Wall).count();
-            assert!(
-                walls > 1000,
-                "seed {seed}: only {walls} wall cells, not a cave"
-            );
+            assert!(walls > 1000, "seed {seed}: only {walls} wall cells, not a cave");
             // A winding map's walls merge into a few rectangles: 50 or more cells each.
-            assert!(
-                rects.len() * 50 < walls,
-                "seed {seed}: {} rectangles for {walls} wall cells",
-                rects.len()
-            );
+            assert!(rects.len() * 50 < walls, "seed {seed}: {} rectangles for {walls} wall cells", rects.len());
         }
     }
 
@@ -256,13 +215,7 @@ mod tests {
     #[test]
     fn full_and_empty_maps() {
         let full = CaveMap::filled(7, 3, Cell::Wall);
-        assert_eq!(
-            merge_wall_cells(&full),
-            vec![CellRect {
-                min: IVec2::ZERO,
-                max: IVec2::new(7, 3)
-            }]
-        );
+        assert_eq!(merge_wall_cells(&full), vec![CellRect { min: IVec2::ZERO, max: IVec2::new(7, 3) }]);
         assert!(merge_wall_cells(&CaveMap::filled(7, 3, Cell::Free)).is_empty());
     }
 
@@ -271,10 +224,7 @@ mod tests {
         let slabs = boundary_rects(5, 4, 2);
         for y in -2..6 {
             for x in -2..7 {
-                let hits = slabs
-                    .iter()
-                    .filter(|r| r.contains(IVec2::new(x, y)))
-                    .count();
+                let hits = slabs.iter().filter(|r| r.contains(IVec2::new(x, y))).count();
                 let inside = (0..5).contains(&x) && (0..4).contains(&y);
                 assert_eq!(hits, usize::from(!inside), "cell ({x}, {y})");
             }
@@ -291,18 +241,12 @@ mod tests {
         let built = insert_map_colliders(&map, &mut set);
         assert_eq!(built.walls.len(), 1 + 4);
         let wall = &set[built.walls[0]];
-        assert_eq!(
-            ColliderTag::from_user_data(wall.user_data),
-            Some(ColliderTag::Wall)
-        );
+        assert_eq!(ColliderTag::from_user_data(wall.user_data), Some(ColliderTag::Wall));
         assert_eq!(wall.translation(), Vector::new(1.0, 0.5));
         let cuboid = wall.shape().as_cuboid().expect("a cuboid");
         assert_eq!(cuboid.half_extents, Vector::new(1.0, 0.5));
         let goal = &set[built.goal.expect("a goal collider")];
-        assert_eq!(
-            ColliderTag::from_user_data(goal.user_data),
-            Some(ColliderTag::Goal)
-        );
+        assert_eq!(ColliderTag::from_user_data(goal.user_data), Some(ColliderTag::Goal));
         assert_eq!(goal.translation(), Vector::new(3.5, 2.5));
         assert_eq!(ColliderTag::from_user_data(0), None);
     }

@@ -20,10 +20,7 @@ pub const HEADING_TOLERANCE_DEG: f32 = 1e-3;
 /// Rapier's position for `pose`: translation in cells, rotation by the heading.
 #[inline]
 pub fn pose_to_rapier(pose: &Pose) -> RapierPose {
-    RapierPose::from_parts(
-        Vector::new(pose.position.x, pose.position.y),
-        Rotation::new(pose.heading_deg.to_radians()),
-    )
+    RapierPose::from_parts(Vector::new(pose.position.x, pose.position.y), Rotation::new(pose.heading_deg.to_radians()))
 }
 
 /// The heading, in degrees in `(-180, 180]`, of a rapier rotation.
@@ -57,10 +54,7 @@ mod tests {
     use glam::Vec2;
 
     fn pose(x: f32, y: f32, heading_deg: f32) -> Pose {
-        Pose {
-            position: Vec2::new(x, y),
-            heading_deg,
-        }
+        Pose { position: Vec2::new(x, y), heading_deg }
     }
 
     #[test]
@@ -70,10 +64,7 @@ mod tests {
             let rapier = pose_to_rapier(&p);
             let ahead = rapier.transform_point(Vector::new(1.0, 0.0));
             let expected = p.position + p.forward();
-            assert!(
-                (ahead - expected).length() < 1e-5,
-                "heading {heading}: {ahead:?} vs {expected:?}"
-            );
+            assert!((ahead - expected).length() < 1e-5, "heading {heading}: {ahead:?} vs {expected:?}");
         }
     }
 

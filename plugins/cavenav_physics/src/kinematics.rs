@@ -13,18 +13,13 @@ use cavenav_core::{Action, AgentSettings, Pose};
 #[inline]
 pub fn integrate(pose: &Pose, action: Action, s: &AgentSettings) -> Pose {
     match action {
-        Action::Forward => Pose {
-            position: pose.position + pose.forward() * s.forward_step,
-            heading_deg: pose.heading_deg,
-        },
-        Action::Left => Pose {
-            position: pose.position,
-            heading_deg: wrap_heading(pose.heading_deg - s.turn_step_deg),
-        },
-        Action::Right => Pose {
-            position: pose.position,
-            heading_deg: wrap_heading(pose.heading_deg + s.turn_step_deg),
-        },
+        Action::Forward => {
+            Pose { position: pose.position + pose.forward() * s.forward_step, heading_deg: pose.heading_deg }
+        }
+        Action::Left => Pose { position: pose.position, heading_deg: wrap_heading(pose.heading_deg - s.turn_step_deg) },
+        Action::Right => {
+            Pose { position: pose.position, heading_deg: wrap_heading(pose.heading_deg + s.turn_step_deg) }
+        }
     }
 }
 
@@ -49,20 +44,14 @@ mod tests {
     use glam::Vec2;
 
     fn at(x: f32, y: f32, heading_deg: f32) -> Pose {
-        Pose {
-            position: Vec2::new(x, y),
-            heading_deg,
-        }
+        Pose { position: Vec2::new(x, y), heading_deg }
     }
 
     #[test]
     fn forward_moves_along_the_heading() {
         let s = AgentSettings::default();
         let up = integrate(&at(10.0, 10.0, -90.0), Action::Forward, &s);
-        assert!(
-            (up.position - Vec2::new(10.0, 9.9)).length() < 1e-6,
-            "{up:?}"
-        );
+        assert!((up.position - Vec2::new(10.0, 9.9)).length() < 1e-6, "{up:?}");
         assert_eq!(up.heading_deg, -90.0);
         let right = integrate(&at(10.0, 10.0, 0.0), Action::Forward, &s);
         assert_eq!(right.position, Vec2::new(10.1, 10.0));
@@ -79,18 +68,9 @@ mod tests {
     #[test]
     fn heading_wraps_into_half_open_range() {
         let s = AgentSettings::default();
-        assert_eq!(
-            integrate(&at(0.0, 0.0, 180.0), Action::Right, &s).heading_deg,
-            -175.0
-        );
-        assert_eq!(
-            integrate(&at(0.0, 0.0, -175.0), Action::Left, &s).heading_deg,
-            180.0
-        );
-        assert_eq!(
-            integrate(&at(0.0, 0.0, 175.0), Action::Right, &s).heading_deg,
-            180.0
-        );
+        assert_eq!(integrate(&at(0.0, 0.0, 180.0), Action::Right, &s).heading_deg, -175.0);
+        assert_eq!(integrate(&at(0.0, 0.0, -175.0), Action::Left, &s).heading_deg, 180.0);
+        assert_eq!(integrate(&at(0.0, 0.0, 175.0), Action::Right, &s).heading_deg, 180.0);
         assert_eq!(wrap_heading(-180.0), 180.0);
         assert_eq!(wrap_heading(540.0), 180.0);
         assert_eq!(wrap_heading(-725.0), -5.0);
@@ -104,12 +84,7 @@ mod tests {
             let mut p = at(1.0, 1.0, -90.0);
             for _ in 0..72 {
                 p = integrate(&p, action, &s);
-                assert_eq!(
-                    p.heading_deg,
-                    p.heading_deg.round(),
-                    "drifted to {}",
-                    p.heading_deg
-                );
+                assert_eq!(p.heading_deg, p.heading_deg.round(), "drifted to {}", p.heading_deg);
                 assert!(p.heading_deg > -180.0 && p.heading_deg <= 180.0);
             }
             assert_eq!(p, at(1.0, 1.0, -90.0));

@@ -17,12 +17,10 @@ mod test_maps {
 
 pub use colliders::{CellRect, ColliderTag};
 pub use kinematics::{integrate, wrap_heading};
-pub use plugin::{
-    PARALLEL_MIN_WORLDS, PhysicsPlugin, step_physics, sync_physics_worlds, write_back_poses,
-};
+pub use plugin::{step_physics, sync_physics_worlds, write_back_poses, PhysicsPlugin, PARALLEL_MIN_WORLDS};
 pub use world::{PhysicsError, PhysicsWorld};
 
 /// The usual imports for using the physics plugin.
 pub mod prelude {
-    pub use crate::{PhysicsError, PhysicsPlugin, PhysicsWorld, integrate};
+    pub use crate::{integrate, PhysicsError, PhysicsPlugin, PhysicsWorld};
 }

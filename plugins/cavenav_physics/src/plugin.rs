@@ -3,8 +3,7 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Action, Agent, CaveMap, Contacts, Environment, Episode, EpisodeStatus, InEnv, Pose, Preset,
-    SimTick, TickSystems,
+    Action, Agent, CaveMap, Contacts, Environment, Episode, EpisodeStatus, InEnv, Pose, Preset, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 
@@ -28,9 +27,7 @@ impl Plugin for PhysicsPlugin {
     fn build(&self, app: &mut App) {
         app.add_systems(
             SimTick,
-            (sync_physics_worlds, step_physics, write_back_poses)
-                .chain()
-                .in_set(TickSystems::Physics),
+            (sync_physics_worlds, step_physics, write_back_poses).chain().in_set(TickSystems::Physics),
         );
     }
 }
@@ -42,11 +39,7 @@ impl Plugin for PhysicsPlugin {
 pub const PARALLEL_MIN_WORLDS: usize = 32;
 
 /// An environment's map and its physics world, if it has one yet.
-type EnvMap = (
-    Entity,
-    Ref<'static, CaveMap>,
-    Option<&'static mut PhysicsWorld>,
-);
+type EnvMap = (Entity, Ref<'static, CaveMap>, Option<&'static mut PhysicsWorld>);
 
 /// Builds a [`PhysicsWorld`] for each environment whose [`CaveMap`] changed since this system
 /// last ran (including a newly spawned one) or that has none, with the agent's body at the
@@ -64,9 +57,7 @@ pub fn sync_physics_worlds(
 ) {
     let mut stale: Vec<Entity> = envs
         .iter()
-        .filter(|(env, map, world)| {
-            map.is_changed() || (world.is_none() && !rejected.contains(env))
-        })
+        .filter(|(env, map, world)| map.is_changed() || (world.is_none() && !rejected.contains(env)))
         .map(|(env, ..)| env)
         .collect();
     if stale.is_empty() {
@@ -89,17 +80,13 @@ pub fn sync_physics_worlds(
         .filter_map(|(env, start)| {
             let (_, map, _) = envs.get(*env).ok()?;
             let map = map.into_inner();
-            let pose = start.map(|(_, pose)| pose).unwrap_or(Pose {
-                position: map.start,
-                heading_deg: map.start_heading_deg,
-            });
+            let pose =
+                start.map(|(_, pose)| pose).unwrap_or(Pose { position: map.start, heading_deg: map.start_heading_deg });
             Some((*env, map, pose))
         })
         .collect();
-    let built: Vec<_> = jobs
-        .par_iter()
-        .map(|(env, map, pose)| (*env, PhysicsWorld::build(map, pose, radius)))
-        .collect();
+    let built: Vec<_> =
+        jobs.par_iter().map(|(env, map, pose)| (*env, PhysicsWorld::build(map, pose, radius))).collect();
     for (env, result) in built {
         rejected.retain(|e| *e != env);
         match result {
@@ -146,16 +133,10 @@ pub fn step_physics(
             continue;
         }
         let target = integrate(pose, *action, &preset.agent);
-        world.tick = Some(AgentStep {
-            agent,
-            target,
-            result: None,
-        });
+        world.tick = Some(AgentStep { agent, target, result: None });
     }
-    let mut due: Vec<Mut<PhysicsWorld>> = envs
-        .iter_mut()
-        .filter_map(|(world, _)| world.tick.is_some().then_some(world))
-        .collect();
+    let mut due: Vec<Mut<PhysicsWorld>> =
+        envs.iter_mut().filter_map(|(world, _)| world.tick.is_some().then_some(world)).collect();
     let step_one = |world: &mut Mut<PhysicsWorld>| {
         let world: &mut PhysicsWorld = world;
         let Some(mut tick) = world.tick else { return };
@@ -168,9 +149,7 @@ pub fn step_physics(
     if due.len() < PARALLEL_MIN_WORLDS {
         due.iter_mut().for_each(step_one);
     } else {
-        due.par_iter_mut()
-            .with_min_len(PARALLEL_MIN_WORLDS / 2)
-            .for_each(step_one);
+        due.par_iter_mut().with_min_len(PARALLEL_MIN_WORLDS / 2).for_each(step_one);
     }
 }
 
@@ -184,12 +163,7 @@ pub fn write_back_poses(
         let Ok(world) = envs.get(in_env.0) else {
             continue;
         };
-        let Some(AgentStep {
-            agent: stepped,
-            result: Some((new_pose, new_contacts)),
-            ..
-        }) = world.tick
-        else {
+        let Some(AgentStep { agent: stepped, result: Some((new_pose, new_contacts)), .. }) = world.tick else {
             continue;
         };
         if stepped != agent {

@@ -44,7 +44,7 @@ use rapier2d::geometry::{ActiveCollisionTypes, ColliderBuilder, ColliderHandle};
 use rapier2d::math::Vector;
 use rapier2d::pipeline::PhysicsWorld as RapierWorld;
 
-use crate::colliders::{ColliderTag, MapColliders, insert_map_colliders};
+use crate::colliders::{insert_map_colliders, ColliderTag, MapColliders};
 use crate::convert::{pose_from_rapier, pose_to_rapier};
 
 /// Something is wrong with what a physics world was asked to do.
@@ -80,11 +80,7 @@ fn check_finite(pose: &Pose) -> Result<(), PhysicsError> {
     if pose.position.is_finite() && pose.heading_deg.is_finite() {
         Ok(())
     } else {
-        Err(PhysicsError::NonFinitePose {
-            x: pose.position.x,
-            y: pose.position.y,
-            heading_deg: pose.heading_deg,
-        })
+        Err(PhysicsError::NonFinitePose { x: pose.position.x, y: pose.position.y, heading_deg: pose.heading_deg })
     }
 }
 
@@ -120,10 +116,7 @@ impl PhysicsWorld {
             return Err(PhysicsError::BadRadius { radius });
         }
         if map.width() == 0 || map.height() == 0 {
-            return Err(PhysicsError::EmptyMap {
-                width: map.width(),
-                height: map.height(),
-            });
+            return Err(PhysicsError::EmptyMap { width: map.width(), height: map.height() });
         }
         check_finite(start)?;
 
@@ -136,23 +129,13 @@ impl PhysicsWorld {
         params.max_ccd_substeps = 0;
 
         let map_colliders = insert_map_colliders(map, &mut rapier.colliders);
-        let body = RigidBodyBuilder::kinematic_position_based()
-            .pose(pose_to_rapier(start))
-            .can_sleep(false)
-            .build();
+        let body = RigidBodyBuilder::kinematic_position_based().pose(pose_to_rapier(start)).can_sleep(false).build();
         let ball = ColliderBuilder::ball(radius)
             .sensor(true)
             .active_collision_types(ActiveCollisionTypes::KINEMATIC_FIXED)
             .build();
         let (agent_body, agent_collider) = rapier.insert(body, ball);
-        Ok(Self {
-            rapier,
-            agent_body,
-            agent_collider,
-            map_colliders,
-            heading_deg: start.heading_deg,
-            tick: None,
-        })
+        Ok(Self { rapier, agent_body, agent_collider, map_colliders, heading_deg: start.heading_deg, tick: None })
     }
 
     /// Moves the agent's body to `next`, steps the rapier pipeline, and reports what the body
@@ -171,20 +154,12 @@ impl PhysicsWorld {
     /// What the agent's body overlapped in the last step (nothing before the first step).
     pub fn contacts(&self) -> Contacts {
         let mut contacts = Contacts::default();
-        for (a, b, intersecting) in self
-            .rapier
-            .narrow_phase
-            .intersection_pairs_with(self.agent_collider)
-        {
+        for (a, b, intersecting) in self.rapier.narrow_phase.intersection_pairs_with(self.agent_collider) {
             if !intersecting {
                 continue;
             }
             let other = if a == self.agent_collider { b } else { a };
-            let tag = self
-                .rapier
-                .colliders
-                .get(other)
-                .and_then(|c| ColliderTag::from_user_data(c.user_data));
+            let tag = self.rapier.colliders.get(other).and_then(|c| ColliderTag::from_user_data(c.user_data));
             match tag {
                 Some(ColliderTag::Wall) => contacts.wall = true,
                 Some(ColliderTag::Goal) => contacts.goal = true,
@@ -225,10 +200,7 @@ mod tests {
     use glam::{UVec2, Vec2};
 
     fn pose(x: f32, y: f32, heading_deg: f32) -> Pose {
-        Pose {
-            position: Vec2::new(x, y),
-            heading_deg,
-        }
+        Pose { position: Vec2::new(x, y), heading_deg }
     }
 
     /// A free 30 x 10 map with a wall column at `x = 20`.
@@ -241,11 +213,7 @@ mod tests {
     }
 
     /// Drives forward from `start` until a contact fires; returns the pose and contacts then.
-    fn drive_until_contact(
-        world: &mut PhysicsWorld,
-        start: Pose,
-        max_steps: usize,
-    ) -> Option<(Pose, Contacts)> {
+    fn drive_until_contact(world: &mut PhysicsWorld, start: Pose, max_steps: usize) -> Option<(Pose, Contacts)> {
         let settings = AgentSettings::default();
         let mut pose = start;
         for _ in 0..max_steps {
@@ -264,21 +232,11 @@ mod tests {
         for radius in [1.0, 0.5] {
             let start = pose(10.5, 5.5, 0.0);
             let mut world = PhysicsWorld::build(&map, &start, radius).unwrap();
-            let (hit, contacts) =
-                drive_until_contact(&mut world, start, 200).expect("the wall is hit");
-            assert_eq!(
-                contacts,
-                Contacts {
-                    wall: true,
-                    goal: false
-                }
-            );
+            let (hit, contacts) = drive_until_contact(&mut world, start, 200).expect("the wall is hit");
+            assert_eq!(contacts, Contacts { wall: true, goal: false });
             // The disk's leading edge reaches x = 20 within one forward step.
             let edge = hit.position.x + radius;
-            assert!(
-                (20.0 - 1e-4..20.0 + 0.1 + 1e-4).contains(&edge),
-                "radius {radius}: fired with edge at {edge}"
-            );
+            assert!((20.0 - 1e-4..20.0 + 0.1 + 1e-4).contains(&edge), "radius {radius}: fired with edge at {edge}");
         }
     }
 
@@ -288,10 +246,7 @@ mod tests {
         let mut world = PhysicsWorld::build(&map, &pose(10.5, 5.5, 0.0), 1.0).unwrap();
         assert!(!world.step(pose(18.99, 5.5, 0.0)).unwrap().wall);
         assert!(world.step(pose(19.0, 5.5, 0.0)).unwrap().wall);
-        assert!(
-            !world.step(pose(15.0, 5.5, 0.0)).unwrap().wall,
-            "contacts clear when the body backs off"
-        );
+        assert!(!world.step(pose(15.0, 5.5, 0.0)).unwrap().wall, "contacts clear when the body backs off");
     }
 
     #[test]
@@ -303,19 +258,9 @@ mod tests {
         let mut world = PhysicsWorld::build(&map, &pose(10.0, 1.0, 0.0), 1.0).unwrap();
         let diagonal = Vec2::new(-1.0, -1.0).normalize();
         let box_touches = Vec2::new(19.05, 4.05);
-        assert!(
-            !world
-                .step(pose(box_touches.x, box_touches.y, 45.0))
-                .unwrap()
-                .wall
-        );
+        assert!(!world.step(pose(box_touches.x, box_touches.y, 45.0)).unwrap().wall);
         let disk_touches = Vec2::new(20.0, 5.0) + diagonal * 0.999;
-        assert!(
-            world
-                .step(pose(disk_touches.x, disk_touches.y, 45.0))
-                .unwrap()
-                .wall
-        );
+        assert!(world.step(pose(disk_touches.x, disk_touches.y, 45.0)).unwrap().wall);
     }
 
     #[test]
@@ -325,47 +270,25 @@ mod tests {
         let start = pose(10.5, 5.5, 0.0);
         let mut world = PhysicsWorld::build(&map, &start, 1.0).unwrap();
         assert!(world.has_goal());
-        let (hit, contacts) =
-            drive_until_contact(&mut world, start, 200).expect("the goal is touched");
-        assert_eq!(
-            contacts,
-            Contacts {
-                wall: false,
-                goal: true
-            }
-        );
+        let (hit, contacts) = drive_until_contact(&mut world, start, 200).expect("the goal is touched");
+        assert_eq!(contacts, Contacts { wall: false, goal: true });
         assert!((hit.position.x + 1.0 - 20.0).abs() <= 0.1 + 1e-4, "{hit:?}");
         // A goal cell next to a wall: both are reported, the judge picks the goal.
         map.set(21, 5, Cell::Wall);
         let mut world = PhysicsWorld::build(&map, &start, 1.0).unwrap();
-        assert_eq!(
-            world.step(pose(20.5, 5.5, 0.0)).unwrap(),
-            Contacts {
-                wall: true,
-                goal: true
-            }
-        );
+        assert_eq!(world.step(pose(20.5, 5.5, 0.0)).unwrap(), Contacts { wall: true, goal: true });
     }
 
     #[test]
     fn map_edges_block_even_with_free_border_cells() {
         let map = CaveMap::filled(20, 10, Cell::Free);
-        for (heading, edge) in [
-            (0.0_f32, 20.0_f32),
-            (180.0, 0.0),
-            (90.0, 10.0),
-            (-90.0, 0.0),
-        ] {
+        for (heading, edge) in [(0.0_f32, 20.0_f32), (180.0, 0.0), (90.0, 10.0), (-90.0, 0.0)] {
             let start = pose(10.0, 5.0, heading);
             let mut world = PhysicsWorld::build(&map, &start, 1.0).unwrap();
-            let (hit, contacts) =
-                drive_until_contact(&mut world, start, 200).expect("the edge blocks");
+            let (hit, contacts) = drive_until_contact(&mut world, start, 200).expect("the edge blocks");
             assert!(contacts.wall && !contacts.goal, "heading {heading}");
             let reach = (hit.position + hit.forward() * 1.0).dot(hit.forward().abs());
-            assert!(
-                (reach - edge).abs() <= 0.1 + 1e-4,
-                "heading {heading}: fired at {hit:?}"
-            );
+            assert!((reach - edge).abs() <= 0.1 + 1e-4, "heading {heading}: fired at {hit:?}");
         }
     }
 
@@ -375,13 +298,7 @@ mod tests {
         let mut world = PhysicsWorld::build(&map, &pose(5.0, 5.0, -90.0), 1.0).unwrap();
         let settings = AgentSettings::default();
         let mut p = pose(5.0, 5.0, -90.0);
-        for action in [
-            Action::Left,
-            Action::Forward,
-            Action::Right,
-            Action::Right,
-            Action::Forward,
-        ] {
+        for action in [Action::Left, Action::Forward, Action::Right, Action::Right, Action::Forward] {
             p = integrate(&p, action, &settings);
             world.step(p).unwrap();
             assert_eq!(world.agent_pose(), p);
@@ -392,27 +309,17 @@ mod tests {
     fn bad_input_is_named() {
         let map = CaveMap::filled(4, 4, Cell::Free);
         let start = pose(2.0, 2.0, 0.0);
-        assert_eq!(
-            PhysicsWorld::build(&map, &start, 0.0).err(),
-            Some(PhysicsError::BadRadius { radius: 0.0 })
-        );
+        assert_eq!(PhysicsWorld::build(&map, &start, 0.0).err(), Some(PhysicsError::BadRadius { radius: 0.0 }));
         assert!(PhysicsWorld::build(&map, &start, f32::NAN).is_err());
         let empty = CaveMap::filled(0, 3, Cell::Free);
         assert_eq!(
             PhysicsWorld::build(&empty, &start, 1.0).err(),
-            Some(PhysicsError::EmptyMap {
-                width: 0,
-                height: 3
-            })
+            Some(PhysicsError::EmptyMap { width: 0, height: 3 })
         );
         let mut world = PhysicsWorld::build(&map, &start, 1.0).unwrap();
         let err = world.step(pose(f32::INFINITY, 1.0, 0.0)).unwrap_err();
         assert!(err.to_string().contains("not finite"), "{err}");
-        assert_eq!(
-            world.agent_pose(),
-            start,
-            "a rejected step leaves the body where it was"
-        );
+        assert_eq!(world.agent_pose(), start, "a rejected step leaves the body where it was");
     }
 
     #[test]
@@ -420,16 +327,8 @@ mod tests {
         let map = crate::test_maps::winding_like_map(7);
         let world = PhysicsWorld::build(&map, &pose(map.start.x, map.start.y, -90.0), 1.0).unwrap();
         let wall_cells = map.cells().iter().filter(|c| **c == Cell::Wall).count();
-        assert!(
-            world.wall_collider_count() * 20 < wall_cells,
-            "{} colliders",
-            world.wall_collider_count()
-        );
-        assert_eq!(
-            world.rapier().colliders.len(),
-            world.wall_collider_count() + 1,
-            "walls + the agent's ball"
-        );
+        assert!(world.wall_collider_count() * 20 < wall_cells, "{} colliders", world.wall_collider_count());
+        assert_eq!(world.rapier().colliders.len(), world.wall_collider_count() + 1, "walls + the agent's ball");
     }
 
     /// Why [`PhysicsWorld::step`] uses `set_position`: with `set_next_kinematic_position`, rapier
@@ -441,18 +340,10 @@ mod tests {
         let mut world = PhysicsWorld::build(&map, &pose(10.0, 5.5, 0.0), 1.0).unwrap();
         world.rapier.integration_parameters.dt = 1.0 / 20.0;
         let into_wall = pose(19.5, 5.5, 0.0);
-        world.rapier.bodies[world.agent_body]
-            .set_next_kinematic_position(pose_to_rapier(&into_wall));
+        world.rapier.bodies[world.agent_body].set_next_kinematic_position(pose_to_rapier(&into_wall));
         world.rapier.step();
-        assert_eq!(
-            world.rapier.bodies[world.agent_body].translation(),
-            Vector::new(19.5, 5.5),
-            "moved"
-        );
-        assert!(
-            !world.contacts().wall,
-            "but the contacts are still those of x = 10"
-        );
+        assert_eq!(world.rapier.bodies[world.agent_body].translation(), Vector::new(19.5, 5.5), "moved");
+        assert!(!world.contacts().wall, "but the contacts are still those of x = 10");
         world.rapier.step();
         assert!(world.contacts().wall, "one step later");
     }

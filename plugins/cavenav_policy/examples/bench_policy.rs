@@ -29,9 +29,7 @@ fn measure(runs: usize, mut f: impl FnMut()) -> (f64, f64, Option<f64>) {
             t.elapsed().as_secs_f64()
         })
         .collect();
-    let cpu = cpu_before
-        .zip(cpu_seconds())
-        .map(|(a, b)| (b - a) / runs as f64);
+    let cpu = cpu_before.zip(cpu_seconds()).map(|(a, b)| (b - a) / runs as f64);
     times.sort_by(f64::total_cmp);
     (times[runs / 2], times[0], cpu)
 }
@@ -49,8 +47,7 @@ fn cpu_seconds() -> Option<f64> {
 
 /// `, 12.3 ms CPU` when the CPU time is known.
 fn cpu_note(cpu: Option<f64>) -> String {
-    cpu.map(|c| format!(", {:6.1} ms CPU", c * 1e3))
-        .unwrap_or_default()
+    cpu.map(|c| format!(", {:6.1} ms CPU", c * 1e3)).unwrap_or_default()
 }
 
 /// GFLOP/s of an `n x n x n` single-precision product with the gemm crate.
@@ -89,19 +86,11 @@ fn gemm_peak(n: usize, parallelism: gemm::Parallelism) -> f64 {
 }
 
 /// A random batch of `n` observations of the config's shape.
-fn batch_data(
-    config: &ModelConfig,
-    n: usize,
-    rng: &mut ChaCha8Rng,
-) -> (Vec<u8>, Vec<f32>, Vec<usize>) {
+fn batch_data(config: &ModelConfig, n: usize, rng: &mut ChaCha8Rng) -> (Vec<u8>, Vec<f32>, Vec<usize>) {
     let pixels = n * config.image_height * config.image_width * config.image_channels;
     let images = (0..pixels).map(|_| rng.random()).collect();
-    let lidar = (0..n * config.vector_inputs())
-        .map(|_| rng.random_range(0.0..0.93))
-        .collect();
-    let labels = (0..n)
-        .map(|_| rng.random_range(0..config.actions))
-        .collect();
+    let lidar = (0..n * config.vector_inputs()).map(|_| rng.random_range(0.0..0.93)).collect();
+    let labels = (0..n).map(|_| rng.random_range(0..config.actions)).collect();
     (images, lidar, labels)
 }
 
@@ -142,10 +131,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     for batch in [32, 1] {
         let (images, lidar, labels) = batch_data(&config, batch, &mut rng);
-        let input = InputBatch {
-            images: ImageData::U8(&images),
-            lidar: &lidar,
-        };
+        let input = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
         let mut failure = None;
         let (median, best, cpu) = measure(steps, || {
             if let Err(e) = net.train_step(&input, &labels, &train) {
@@ -168,10 +154,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     for (batch, runs) in [(1, 50), (64, 10), (256, 5)] {
         let (images, lidar, _) = batch_data(&config, batch, &mut rng);
-        let input = InputBatch {
-            images: ImageData::U8(&images),
-            lidar: &lidar,
-        };
+        let input = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
         let mut failure = None;
         let (median, best, cpu) = measure(runs, || {
             if let Err(e) = net.predict(&input) {

@@ -20,7 +20,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
-use serde_json::{Value, json};
+use serde_json::{json, Value};
 
 use crate::config::{InputNormalization, ModelConfig};
 use crate::model::PolicyNet;
@@ -115,25 +115,12 @@ pub struct Checkpoint {
 
 impl PolicyNet {
     /// Writes the weights, config, normalisation and `provenance` to `path` (crash-safe).
-    pub fn save(
-        &self,
-        path: impl AsRef<Path>,
-        provenance: &BTreeMap<String, String>,
-    ) -> Result<(), CheckpointError> {
+    pub fn save(&self, path: impl AsRef<Path>, provenance: &BTreeMap<String, String>) -> Result<(), CheckpointError> {
         let path = path.as_ref();
-        let io = |error| CheckpointError::Io {
-            path: path.to_path_buf(),
-            error,
-        };
+        let io = |error| CheckpointError::Io { path: path.to_path_buf(), error };
         let header = header_bytes(self, provenance);
-        let file_name = path
-            .file_name()
-            .ok_or_else(|| io(std::io::Error::other("the path names no file")))?;
-        let tmp = path.with_file_name(format!(
-            ".{}.tmp-{}",
-            file_name.to_string_lossy(),
-            std::process::id()
-        ));
+        let file_name = path.file_name().ok_or_else(|| io(std::io::Error::other("the path names no file")))?;
+        let tmp = path.with_file_name(format!(".{}.tmp-{}", file_name.to_string_lossy(), std::process::id()));
         let write = || -> std::io::Result<()> {
             let mut out = BufWriter::with_capacity(1 << 20, File::create(&tmp)?);
             out.write_all(&(header.len() as u64).to_le_bytes())?;
@@ -149,11 +136,7 @@ impl PolicyNet {
             out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
             fs::rename(&tmp, path)?;
             // Persist the rename itself (best effort: not every platform syncs directories).
-            if let Some(Ok(d)) = path
-                .parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .map(File::open)
-            {
+            if let Some(Ok(d)) = path.parent().filter(|d| !d.as_os_str().is_empty()).map(File::open) {
                 let _ = d.sync_all();
             }
             Ok(())
@@ -169,18 +152,13 @@ impl PolicyNet {
 fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u8> {
     let mut metadata = BTreeMap::new();
     metadata.insert("format".to_string(), CHECKPOINT_FORMAT.to_string());
-    metadata.insert(
-        "config".to_string(),
-        serde_json::to_string(net.config()).expect("config serialises"),
-    );
+    metadata.insert("config".to_string(), serde_json::to_string(net.config()).expect("config serialises"));
     metadata.insert(
         "normalization".to_string(),
         serde_json::to_string(net.normalization()).expect("normalisation serialises"),
     );
-    metadata.insert(
-        INPUTS_KEY.to_string(),
-        serde_json::to_string(net.inputs().specs()).expect("feature specs serialise"),
-    );
+    metadata
+        .insert(INPUTS_KEY.to_string(), serde_json::to_string(net.inputs().specs()).expect("feature specs serialise"));
     for (k, v) in provenance {
         metadata.insert(format!("provenance.{k}"), v.clone());
     }
@@ -189,10 +167,8 @@ fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u
     let mut offset = 0usize;
     for p in net.params() {
         let end = offset + 4 * p.len();
-        header.insert(
-            p.name().to_string(),
-            json!({ "dtype": "F32", "shape": p.shape(), "data_offsets": [offset, end] }),
-        );
+        header
+            .insert(p.name().to_string(), json!({ "dtype": "F32", "shape": p.shape(), "data_offsets": [offset, end] }));
         offset = end;
     }
     let mut bytes = serde_json::to_vec(&header).expect("header serialises");
@@ -208,48 +184,31 @@ impl Checkpoint {
 
     /// Reads a checkpoint and checks that it holds the architecture `expected` (the `name`
     /// label may differ; every architectural field must match).
-    pub fn load_matching(
-        path: impl AsRef<Path>,
-        expected: &ModelConfig,
-    ) -> Result<Self, CheckpointError> {
+    pub fn load_matching(path: impl AsRef<Path>, expected: &ModelConfig) -> Result<Self, CheckpointError> {
         Self::read(path.as_ref(), Some(expected))
     }
 
     fn read(path: &Path, expected: Option<&ModelConfig>) -> Result<Self, CheckpointError> {
         let owned = || path.to_path_buf();
-        let bytes = fs::read(path).map_err(|error| CheckpointError::Io {
-            path: owned(),
-            error,
-        })?;
-        let corrupt = |e: safetensors::SafeTensorError| CheckpointError::Corrupt {
-            path: owned(),
-            reason: e.to_string(),
-        };
+        let bytes = fs::read(path).map_err(|error| CheckpointError::Io { path: owned(), error })?;
+        let corrupt =
+            |e: safetensors::SafeTensorError| CheckpointError::Corrupt { path: owned(), reason: e.to_string() };
         let tensors = SafeTensors::deserialize(&bytes).map_err(corrupt)?;
         let (_, header) = SafeTensors::read_metadata(&bytes).map_err(corrupt)?;
         let meta = header.metadata().clone().unwrap_or_default();
-        let not_policy = |reason: String| CheckpointError::NotAPolicy {
-            path: owned(),
-            reason,
-        };
+        let not_policy = |reason: String| CheckpointError::NotAPolicy { path: owned(), reason };
         match meta.get("format") {
             Some(f) if f == CHECKPOINT_FORMAT => {}
             Some(f) => {
-                return Err(not_policy(format!(
-                    "format `{f}`, expected `{CHECKPOINT_FORMAT}`"
-                )));
+                return Err(not_policy(format!("format `{f}`, expected `{CHECKPOINT_FORMAT}`")));
             }
             None => return Err(not_policy("no `format` metadata".into())),
         }
-        let config_json = meta
-            .get("config")
-            .ok_or_else(|| not_policy("no `config` metadata".into()))?;
+        let config_json = meta.get("config").ok_or_else(|| not_policy("no `config` metadata".into()))?;
         let config: ModelConfig =
             serde_json::from_str(config_json).map_err(|e| not_policy(format!("`config`: {e}")))?;
         let normalization: InputNormalization = match meta.get("normalization") {
-            Some(n) => {
-                serde_json::from_str(n).map_err(|e| not_policy(format!("`normalization`: {e}")))?
-            }
+            Some(n) => serde_json::from_str(n).map_err(|e| not_policy(format!("`normalization`: {e}")))?,
             None => return Err(not_policy("no `normalization` metadata".into())),
         };
         let inputs: Option<Vec<cavenav_core::FeatureSpec>> = meta
@@ -259,36 +218,19 @@ impl Checkpoint {
         if let Some(expected) = expected {
             let differences = config_differences(&config, expected);
             if !differences.is_empty() {
-                return Err(CheckpointError::ConfigMismatch {
-                    path: owned(),
-                    differences,
-                });
+                return Err(CheckpointError::ConfigMismatch { path: owned(), differences });
             }
         }
-        let invalid = |source| CheckpointError::Invalid {
-            path: owned(),
-            source,
-        };
+        let invalid = |source| CheckpointError::Invalid { path: owned(), source };
         let specs = config.param_specs().map_err(invalid)?;
-        if let Some(extra) = tensors
-            .names()
-            .into_iter()
-            .filter(|n| !specs.iter().any(|s| s.name == **n))
-            .min()
-        {
-            return Err(CheckpointError::UnexpectedTensor {
-                path: owned(),
-                name: extra.to_string(),
-            });
+        if let Some(extra) = tensors.names().into_iter().filter(|n| !specs.iter().any(|s| s.name == **n)).min() {
+            return Err(CheckpointError::UnexpectedTensor { path: owned(), name: extra.to_string() });
         }
         let mut params = Vec::with_capacity(specs.len());
         for spec in specs {
             let view = tensors
                 .tensor(&spec.name)
-                .map_err(|_| CheckpointError::MissingTensor {
-                    path: owned(),
-                    name: spec.name.clone(),
-                })?;
+                .map_err(|_| CheckpointError::MissingTensor { path: owned(), name: spec.name.clone() })?;
             if view.dtype() != Dtype::F32 || view.shape() != spec.shape.as_slice() {
                 return Err(CheckpointError::WrongTensor {
                     path: owned(),
@@ -297,20 +239,13 @@ impl Checkpoint {
                     found: format!("{:?} {:?}", view.dtype(), view.shape()),
                 });
             }
-            let values = view
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
+            let values = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
             params.push(Param::new(spec.name, spec.shape, values).map_err(invalid)?);
         }
         let net = PolicyNet::from_params(&config, normalization, inputs.as_deref(), params).map_err(invalid)?;
         let provenance = meta
             .iter()
-            .filter_map(|(k, v)| {
-                k.strip_prefix("provenance.")
-                    .map(|k| (k.to_string(), v.clone()))
-            })
+            .filter_map(|(k, v)| k.strip_prefix("provenance.").map(|k| (k.to_string(), v.clone())))
             .collect();
         Ok(Self { net, provenance })
     }
@@ -329,10 +264,7 @@ fn config_differences(file: &ModelConfig, expected: &ModelConfig) -> String {
             continue;
         }
         if b.get(key) != Some(va) {
-            out.push(format!(
-                "{key}: {va} in the file vs {} expected",
-                b.get(key).unwrap_or(&Value::Null)
-            ));
+            out.push(format!("{key}: {va} in the file vs {} expected", b.get(key).unwrap_or(&Value::Null)));
         }
     }
     out.join("; ")
@@ -358,39 +290,22 @@ mod tests {
     }
 
     fn provenance() -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("dataset".into(), "runs/demo".into()),
-            ("epochs".into(), "3".into()),
-        ])
+        BTreeMap::from([("dataset".into(), "runs/demo".into()), ("epochs".into(), "3".into())])
     }
 
     #[test]
     fn round_trip_keeps_everything_and_bytes_are_reproducible() {
         let dir = tempfile::tempdir().unwrap();
         let mut net = PolicyNet::init(&tiny(), 4).unwrap();
-        net.set_normalization(InputNormalization {
-            image_divisor: 255.0,
-            lidar_divisor: 12.4,
-        })
-        .unwrap();
+        net.set_normalization(InputNormalization { image_divisor: 255.0, lidar_divisor: 12.4 }).unwrap();
         let path = dir.path().join("policy.safetensors");
         net.save(&path, &provenance()).unwrap();
-        let back = Checkpoint::load_matching(
-            &path,
-            &ModelConfig {
-                name: "other label".into(),
-                ..tiny()
-            },
-        )
-        .unwrap();
+        let back = Checkpoint::load_matching(&path, &ModelConfig { name: "other label".into(), ..tiny() }).unwrap();
         assert_eq!(back.provenance, provenance());
         assert_eq!(back.net.config(), net.config());
         assert_eq!(back.net.normalization(), net.normalization());
         for (a, b) in net.params().zip(back.net.params()) {
-            assert_eq!(
-                (a.name(), a.shape(), a.values()),
-                (b.name(), b.shape(), b.values())
-            );
+            assert_eq!((a.name(), a.shape(), a.values()), (b.name(), b.shape(), b.values()));
         }
         // Same network, same bytes; no temporary file left behind.
         let again = dir.path().join("again.safetensors");
@@ -446,48 +361,20 @@ mod tests {
     fn another_architecture_is_refused_with_the_differences() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("p.safetensors");
-        PolicyNet::init(&tiny(), 0)
-            .unwrap()
-            .save(&path, &BTreeMap::new())
-            .unwrap();
-        let err = Checkpoint::load_matching(
-            &path,
-            &ModelConfig {
-                head_widths: vec![6],
-                ..tiny()
-            },
-        )
-        .unwrap_err();
+        PolicyNet::init(&tiny(), 0).unwrap().save(&path, &BTreeMap::new()).unwrap();
+        let err = Checkpoint::load_matching(&path, &ModelConfig { head_widths: vec![6], ..tiny() }).unwrap_err();
         let msg = err.to_string();
-        assert!(
-            matches!(err, CheckpointError::ConfigMismatch { .. }),
-            "{msg}"
-        );
-        assert!(
-            msg.contains("p.safetensors")
-                && msg.contains("head_widths: [5] in the file vs [6] expected"),
-            "{msg}"
-        );
+        assert!(matches!(err, CheckpointError::ConfigMismatch { .. }), "{msg}");
+        assert!(msg.contains("p.safetensors") && msg.contains("head_widths: [5] in the file vs [6] expected"), "{msg}");
     }
 
     /// Writes a safetensors file with the given tensors and metadata through the crate itself.
-    fn write_raw(
-        path: &Path,
-        tensors: Vec<(String, Vec<usize>, Vec<f32>)>,
-        meta: BTreeMap<String, String>,
-    ) {
-        let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
-            .into_iter()
-            .map(|(n, s, v)| (n, s, v.iter().flat_map(|x| x.to_le_bytes()).collect()))
-            .collect();
+    fn write_raw(path: &Path, tensors: Vec<(String, Vec<usize>, Vec<f32>)>, meta: BTreeMap<String, String>) {
+        let bytes: Vec<(String, Vec<usize>, Vec<u8>)> =
+            tensors.into_iter().map(|(n, s, v)| (n, s, v.iter().flat_map(|x| x.to_le_bytes()).collect())).collect();
         let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
             .iter()
-            .map(|(n, s, b)| {
-                (
-                    n.clone(),
-                    safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
-                )
-            })
+            .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).unwrap()))
             .collect();
         let data = safetensors::serialize(views, Some(meta.into_iter().collect())).unwrap();
         fs::write(path, data).unwrap();
@@ -497,24 +384,13 @@ mod tests {
         BTreeMap::from([
             ("format".into(), CHECKPOINT_FORMAT.into()),
             ("config".into(), serde_json::to_string(&tiny()).unwrap()),
-            (
-                "normalization".into(),
-                serde_json::to_string(&InputNormalization::default()).unwrap(),
-            ),
+            ("normalization".into(), serde_json::to_string(&InputNormalization::default()).unwrap()),
         ])
     }
 
     fn good_tensors() -> Vec<(String, Vec<usize>, Vec<f32>)> {
         let net = PolicyNet::init(&tiny(), 0).unwrap();
-        net.params()
-            .map(|p| {
-                (
-                    p.name().to_string(),
-                    p.shape().to_vec(),
-                    p.values().to_vec(),
-                )
-            })
-            .collect()
+        net.params().map(|p| (p.name().to_string(), p.shape().to_vec(), p.values().to_vec())).collect()
     }
 
     #[test]
@@ -528,30 +404,21 @@ mod tests {
         t.retain(|(n, _, _)| *n != "head.1.bias");
         write_raw(&path, t, good_metadata());
         let e = Checkpoint::load(&path).unwrap_err();
-        assert!(
-            matches!(&e, CheckpointError::MissingTensor { name, .. } if name == "head.1.bias"),
-            "{e}"
-        );
+        assert!(matches!(&e, CheckpointError::MissingTensor { name, .. } if name == "head.1.bias"), "{e}");
 
         let mut t = good_tensors();
         assert_eq!(t[4].0, "head.0.weight");
         t[4] = ("head.0.weight".into(), vec![4, 5], vec![0.0; 20]);
         write_raw(&path, t, good_metadata());
         let e = Checkpoint::load(&path).unwrap_err();
-        assert!(
-            matches!(&e, CheckpointError::WrongTensor { name, .. } if name == "head.0.weight"),
-            "{e}"
-        );
+        assert!(matches!(&e, CheckpointError::WrongTensor { name, .. } if name == "head.0.weight"), "{e}");
         assert!(e.to_string().contains("[4, 5]"), "{e}");
 
         let mut t = good_tensors();
         t.push(("head.9.weight".into(), vec![1], vec![0.0]));
         write_raw(&path, t, good_metadata());
         let e = Checkpoint::load(&path).unwrap_err();
-        assert!(
-            matches!(&e, CheckpointError::UnexpectedTensor { name, .. } if name == "head.9.weight"),
-            "{e}"
-        );
+        assert!(matches!(&e, CheckpointError::UnexpectedTensor { name, .. } if name == "head.9.weight"), "{e}");
     }
 
     #[test]
@@ -571,10 +438,7 @@ mod tests {
             };
             write_raw(&path, good_tensors(), meta);
             let e = Checkpoint::load(&path).unwrap_err();
-            assert!(
-                matches!(e, CheckpointError::NotAPolicy { .. }),
-                "{key}: {e}"
-            );
+            assert!(matches!(e, CheckpointError::NotAPolicy { .. }), "{key}: {e}");
             assert!(e.to_string().contains(key), "{e}");
         }
     }
@@ -583,41 +447,23 @@ mod tests {
     fn truncated_corrupt_and_absent_files_are_errors() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.safetensors");
-        PolicyNet::init(&tiny(), 0)
-            .unwrap()
-            .save(&path, &BTreeMap::new())
-            .unwrap();
+        PolicyNet::init(&tiny(), 0).unwrap().save(&path, &BTreeMap::new()).unwrap();
         let bytes = fs::read(&path).unwrap();
         fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
-        assert!(matches!(
-            Checkpoint::load(&path),
-            Err(CheckpointError::Corrupt { .. })
-        ));
+        assert!(matches!(Checkpoint::load(&path), Err(CheckpointError::Corrupt { .. })));
         fs::write(&path, &bytes[..5]).unwrap();
-        assert!(matches!(
-            Checkpoint::load(&path),
-            Err(CheckpointError::Corrupt { .. })
-        ));
+        assert!(matches!(Checkpoint::load(&path), Err(CheckpointError::Corrupt { .. })));
         let mut garbled = bytes.clone();
         garbled[8] = b'x';
         fs::write(&path, &garbled).unwrap();
         let e = Checkpoint::load(&path).unwrap_err();
-        assert!(
-            matches!(e, CheckpointError::Corrupt { .. }) && e.to_string().contains("c.safetensors"),
-            "{e}"
-        );
+        assert!(matches!(e, CheckpointError::Corrupt { .. }) && e.to_string().contains("c.safetensors"), "{e}");
         let absent = dir.path().join("nope.safetensors");
-        assert!(matches!(
-            Checkpoint::load(&absent),
-            Err(CheckpointError::Io { .. })
-        ));
+        assert!(matches!(Checkpoint::load(&absent), Err(CheckpointError::Io { .. })));
         // Saving into a directory that does not exist fails cleanly too.
         let net = PolicyNet::init(&tiny(), 0).unwrap();
         assert!(matches!(
-            net.save(
-                dir.path().join("no/such/dir/p.safetensors"),
-                &BTreeMap::new()
-            ),
+            net.save(dir.path().join("no/such/dir/p.safetensors"), &BTreeMap::new()),
             Err(CheckpointError::Io { .. })
         ));
     }

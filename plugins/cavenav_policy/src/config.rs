@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 use cavenav_core::{FeatureKind, FeatureSpec};
 use serde::{Deserialize, Serialize};
 
-use crate::PolicyError;
 use crate::conv::{Activation, Conv2dSpec, ConvGeometry, Padding};
+use crate::PolicyError;
 
 /// The network's shape. Defaults (and [`ModelConfig::paper`]) are the authors' model: image
 /// 64x64x3 -> Conv2D 8 (4x4, ReLU, same) -> Conv2D 16 (4x4, ReLU, same) -> flatten; LiDAR 20 ->
@@ -127,12 +127,7 @@ impl ModelConfig {
     /// FLOPs than the paper's network, so thousands of evaluation episodes fit in minutes on a
     /// laptop CPU.
     pub fn fast() -> Self {
-        Self {
-            name: "fast".into(),
-            conv_stride: 2,
-            previous_action: true,
-            ..Self::paper()
-        }
+        Self { name: "fast".into(), conv_stride: 2, previous_action: true, ..Self::paper() }
     }
 
     /// The built-in configs by name: `paper` and `fast`.
@@ -317,28 +312,13 @@ impl ModelConfig {
     pub fn param_specs(&self) -> Result<Vec<ParamSpec>, PolicyError> {
         self.validate_resolved()?;
         let mut specs = Vec::new();
-        let mut push =
-            |prefix: &str, i: usize, weight: Vec<usize>, fans: (usize, usize), out: usize| {
-                specs.push(ParamSpec {
-                    name: format!("{prefix}.{i}.weight"),
-                    shape: weight,
-                    fans: Some(fans),
-                });
-                specs.push(ParamSpec {
-                    name: format!("{prefix}.{i}.bias"),
-                    shape: vec![out],
-                    fans: None,
-                });
-            };
+        let mut push = |prefix: &str, i: usize, weight: Vec<usize>, fans: (usize, usize), out: usize| {
+            specs.push(ParamSpec { name: format!("{prefix}.{i}.weight"), shape: weight, fans: Some(fans) });
+            specs.push(ParamSpec { name: format!("{prefix}.{i}.bias"), shape: vec![out], fans: None });
+        };
         let k = self.conv_kernel;
         for (i, g) in self.conv_geometries()?.iter().enumerate() {
-            push(
-                "conv",
-                i,
-                vec![k, k, g.in_c, g.out_c],
-                (k * k * g.in_c, k * k * g.out_c),
-                g.out_c,
-            );
+            push("conv", i, vec![k, k, g.in_c, g.out_c], (k * k * g.in_c, k * k * g.out_c), g.out_c);
         }
         let mut width = self.vector_inputs();
         for (i, &w) in self.lidar_widths.iter().enumerate() {
@@ -346,12 +326,7 @@ impl ModelConfig {
             width = w;
         }
         let mut width = self.image_features()? + self.lidar_features();
-        for (i, &w) in self
-            .head_widths
-            .iter()
-            .chain(std::iter::once(&self.actions))
-            .enumerate()
-        {
+        for (i, &w) in self.head_widths.iter().chain(std::iter::once(&self.actions)).enumerate() {
             push("head", i, vec![width, w], (width, w), w);
             width = w;
         }
@@ -360,11 +335,7 @@ impl ModelConfig {
 
     /// Number of trainable parameters.
     pub fn num_params(&self) -> Result<usize, PolicyError> {
-        Ok(self
-            .param_specs()?
-            .iter()
-            .map(|p| p.shape.iter().product::<usize>())
-            .sum())
+        Ok(self.param_specs()?.iter().map(|p| p.shape.iter().product::<usize>()).sum())
     }
 
     /// Floating-point operations per sample of the matrix products (2 per multiply-add;
@@ -383,16 +354,9 @@ impl ModelConfig {
         for spec in specs.iter().filter(|s| s.shape.len() == 2) {
             let macs = spec.shape[0] * spec.shape[1];
             forward += macs;
-            input_grads += if spec.name == "lidar.0.weight" {
-                0
-            } else {
-                macs
-            };
+            input_grads += if spec.name == "lidar.0.weight" { 0 } else { macs };
         }
-        Ok(FlopCount {
-            forward: 2 * forward,
-            backward: 2 * (forward + input_grads),
-        })
+        Ok(FlopCount { forward: 2 * forward, backward: 2 * (forward + input_grads) })
     }
 
     /// True when every input's shape is known (the built-ins', or recorded in
@@ -415,9 +379,9 @@ impl ModelConfig {
         }
         for (name, shape) in &self.input_shapes {
             if name == CAMERA || name == LIDAR {
-                return Err(self.invalid(format!(
-                    "`input_shapes` cannot hold `{name}`: its shape is `image_*` / `lidar_rays`"
-                )));
+                return Err(
+                    self.invalid(format!("`input_shapes` cannot hold `{name}`: its shape is `image_*` / `lidar_rays`"))
+                );
             }
             if !self.inputs.contains(name) {
                 return Err(self.invalid(format!("`input_shapes` holds `{name}`, which is not an input")));
@@ -437,14 +401,12 @@ impl ModelConfig {
             && let Some(shape) = self.input_shape(image)
             && shape != wanted
         {
-            return Err(self.invalid(format!(
-                "image input `{image}` is {shape:?} but `image_*` say {wanted:?}"
-            )));
+            return Err(self.invalid(format!("image input `{image}` is {shape:?} but `image_*` say {wanted:?}")));
         }
         if self.is_resolved() && self.vector_inputs() == 0 {
-            return Err(self.invalid(
-                "the vector branch reads nothing: add a vector feature or `previous_action`".into(),
-            ));
+            return Err(
+                self.invalid("the vector branch reads nothing: add a vector feature or `previous_action`".into())
+            );
         }
         Ok(())
     }
@@ -462,10 +424,7 @@ impl ModelConfig {
     }
 
     fn invalid(&self, why: String) -> PolicyError {
-        PolicyError::Config {
-            name: self.name.clone(),
-            why,
-        }
+        PolicyError::Config { name: self.name.clone(), why }
     }
 }
 
@@ -491,10 +450,7 @@ pub struct InputNormalization {
 
 impl Default for InputNormalization {
     fn default() -> Self {
-        Self {
-            image_divisor: 255.0,
-            lidar_divisor: 13.3,
-        }
+        Self { image_divisor: 255.0, lidar_divisor: 13.3 }
     }
 }
 
@@ -508,10 +464,7 @@ impl InputNormalization {
 
     /// Checks that both divisors are finite and positive.
     pub fn validate(&self) -> Result<(), PolicyError> {
-        for (field, v) in [
-            ("image_divisor", self.image_divisor),
-            ("lidar_divisor", self.lidar_divisor),
-        ] {
+        for (field, v) in [("image_divisor", self.image_divisor), ("lidar_divisor", self.lidar_divisor)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(PolicyError::Input {
                     what: "input normalisation",
@@ -534,12 +487,7 @@ mod tests {
         assert_eq!(c.image_features().unwrap(), 65_536);
         assert_eq!(c.image_features().unwrap() + c.lidar_features(), 65_600);
         assert_eq!(c.num_params().unwrap(), 8_415_803);
-        let names: Vec<String> = c
-            .param_specs()
-            .unwrap()
-            .into_iter()
-            .map(|p| p.name)
-            .collect();
+        let names: Vec<String> = c.param_specs().unwrap().into_iter().map(|p| p.name).collect();
         assert_eq!(names[0], "conv.0.weight");
         assert_eq!(names.last().unwrap(), "head.4.bias");
         assert_eq!(names.len(), 2 * (2 + 2 + 5));
@@ -557,12 +505,8 @@ mod tests {
         let c: ModelConfig = serde_json::from_str("{}").unwrap();
         assert_eq!(c, ModelConfig::paper());
         let c: ModelConfig =
-            serde_json::from_str(r#"{"name": "small", "conv_stride": 2, "head_widths": [32]}"#)
-                .unwrap();
-        assert_eq!(
-            (c.conv_stride, c.head_widths.as_slice(), c.actions),
-            (2, &[32][..], 3)
-        );
+            serde_json::from_str(r#"{"name": "small", "conv_stride": 2, "head_widths": [32]}"#).unwrap();
+        assert_eq!((c.conv_stride, c.head_widths.as_slice(), c.actions), (2, &[32][..], 3));
         // Stride 2 twice: 64 -> 32 -> 16, so 16 * 16 * 16 image features.
         assert_eq!(c.image_features().unwrap(), 4096);
         let err = serde_json::from_str::<ModelConfig>(r#"{"conv_filter": [8]}"#).unwrap_err();
@@ -573,24 +517,14 @@ mod tests {
 
     #[test]
     fn invalid_configs_name_the_problem() {
-        let mut c = ModelConfig {
-            name: "bad".into(),
-            ..ModelConfig::paper()
-        };
+        let mut c = ModelConfig { name: "bad".into(), ..ModelConfig::paper() };
         c.head_widths = vec![128, 0];
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("bad") && e.contains("head_widths[1]"), "{e}");
-        let c = ModelConfig {
-            conv_padding: Padding::Valid,
-            conv_kernel: 40,
-            ..ModelConfig::paper()
-        };
+        let c = ModelConfig { conv_padding: Padding::Valid, conv_kernel: 40, ..ModelConfig::paper() };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("conv layer 1"), "{e}");
-        let c = ModelConfig {
-            actions: 0,
-            ..ModelConfig::paper()
-        };
+        let c = ModelConfig { actions: 0, ..ModelConfig::paper() };
         assert!(c.num_params().unwrap_err().to_string().contains("actions"));
     }
 
@@ -600,22 +534,8 @@ mod tests {
         let mut r = [13.3f32, 0.0];
         n.normalize_lidar(&mut r);
         assert_eq!(r, [1.0, 0.0]);
-        assert!(
-            InputNormalization {
-                lidar_divisor: 0.0,
-                ..n
-            }
-            .validate()
-            .is_err()
-        );
-        assert!(
-            InputNormalization {
-                image_divisor: f32::NAN,
-                ..n
-            }
-            .validate()
-            .is_err()
-        );
+        assert!(InputNormalization { lidar_divisor: 0.0, ..n }.validate().is_err());
+        assert!(InputNormalization { image_divisor: f32::NAN, ..n }.validate().is_err());
     }
 
     fn beacon_spec(len: usize) -> FeatureSpec {

@@ -16,12 +16,12 @@ use dfdx::prelude::{Cpu, Merge, PutTape, ReshapeTo, SplitTape, Tape, Tensor, Ten
 use dfdx::shapes::HasShape;
 use rayon::prelude::*;
 
-use crate::PolicyError;
 use crate::conv::Activation;
 use crate::grad::{Factor, GradSlot};
-use crate::param::{Param, lock};
+use crate::param::{lock, Param};
 use crate::pool;
-use crate::sgemm::{MatMut, MatRef, sgemm};
+use crate::sgemm::{sgemm, MatMut, MatRef};
+use crate::PolicyError;
 
 /// A runtime-shaped matrix shape `[batch, features]`.
 pub type Shape2 = (usize, usize);
@@ -57,12 +57,7 @@ fn plan(widths: &[usize]) -> Vec<Chunk> {
         let mut start = 0;
         while start < width {
             let len = CHUNK_ROWS.min(width - start);
-            chunks.push(Chunk {
-                input,
-                start,
-                len,
-                w_row,
-            });
+            chunks.push(Chunk { input, start, len, w_row });
             start += len;
             w_row += len;
         }
@@ -114,28 +109,19 @@ pub fn dense<T: Tape<f32, Cpu> + Merge<T>>(
     let rows: Vec<&[f32]> = data.iter().map(Vec::as_slice).collect();
     let relu = spec.activation == Activation::Relu;
     let y = forward_values(&rows, &widths, &chunks, batch, weight, bias, relu);
-    let mask: Option<Vec<bool>> =
-        (T::OWNS_TAPE && relu).then(|| y.iter().map(|v| *v > 0.0).collect());
+    let mask: Option<Vec<bool>> = (T::OWNS_TAPE && relu).then(|| y.iter().map(|v| *v > 0.0).collect());
     let y = dev.try_tensor_from_vec(y, (batch, out))?;
 
     if !T::OWNS_TAPE {
         data.into_iter().for_each(|v| pool::F32.give(v));
     } else {
         let y_ghost = y.ghost();
-        let (w_values, w_grad, b_grad) = (
-            weight.shared_values(),
-            weight.shared_grad(),
-            bias.shared_grad(),
-        );
+        let (w_values, w_grad, b_grad) = (weight.shared_values(), weight.shared_grad(), bias.shared_grad());
         let input_grad = spec.input_grad;
         tape.add_backward_op(move |grads| {
             let dout = grads.get_or_alloc_mut(&y_ghost)?;
             let dy: Vec<f32> = match &mask {
-                Some(m) => dout
-                    .iter()
-                    .zip(m)
-                    .map(|(g, keep)| if *keep { *g } else { 0.0 })
-                    .collect(),
+                Some(m) => dout.iter().zip(m).map(|(g, keep)| if *keep { *g } else { 0.0 }).collect(),
                 None => dout.to_vec(),
             };
             let mut db = vec![0.0f32; out];
@@ -151,15 +137,7 @@ pub fn dense<T: Tape<f32, Cpu> + Merge<T>>(
                     input_gradient(dx, widths[i], &chunks, i, &w_values, &dy, batch, out);
                 }
             }
-            weight_gradient(
-                &mut lock(&w_grad),
-                data,
-                &widths,
-                &chunks,
-                Arc::new(dy),
-                batch,
-                out,
-            );
+            weight_gradient(&mut lock(&w_grad), data, &widths, &chunks, Arc::new(dy), batch, out);
             Ok(())
         });
     }
@@ -195,30 +173,15 @@ pub(crate) fn dense_values(
 
 /// The error of a dense layer given no input.
 fn no_input() -> PolicyError {
-    PolicyError::Input {
-        what: "dense layer input",
-        expected: "at least one input".into(),
-        found: "none".into(),
-    }
+    PolicyError::Input { what: "dense layer input", expected: "at least one input".into(), found: "none".into() }
 }
 
 /// Checks inputs of the given widths against `weight` `[sum widths, out]` and `bias` `[out]`.
-fn check_shapes(
-    widths: &[usize],
-    weight: &Param,
-    bias: &Param,
-) -> Result<(), PolicyError> {
-    let bad = |expected: String, found: String| PolicyError::Input {
-        what: "dense layer input",
-        expected,
-        found,
-    };
+fn check_shapes(widths: &[usize], weight: &Param, bias: &Param) -> Result<(), PolicyError> {
+    let bad = |expected: String, found: String| PolicyError::Input { what: "dense layer input", expected, found };
     let total: usize = widths.iter().sum();
     let &[w_in, out] = weight.shape() else {
-        return Err(bad(
-            format!("a 2-D kernel `{}`", weight.name()),
-            format!("{:?}", weight.shape()),
-        ));
+        return Err(bad(format!("a 2-D kernel `{}`", weight.name()), format!("{:?}", weight.shape())));
     };
     if w_in != total || bias.shape() != [out] {
         return Err(bad(
@@ -252,12 +215,9 @@ fn forward_values(
         chunk_product(inputs[c.input], widths[c.input], batch, *c, w, out, &mut y);
     } else if !chunks.is_empty() {
         let mut partials = vec![0.0f32; chunks.len() * batch * out];
-        partials
-            .par_chunks_mut(batch * out)
-            .zip(chunks)
-            .for_each(|(part, c)| {
-                chunk_product(inputs[c.input], widths[c.input], batch, *c, w, out, part);
-            });
+        partials.par_chunks_mut(batch * out).zip(chunks).for_each(|(part, c)| {
+            chunk_product(inputs[c.input], widths[c.input], batch, *c, w, out, part);
+        });
         for part in partials.chunks_exact(batch * out) {
             for (a, p) in y.iter_mut().zip(part) {
                 *a += p;
@@ -287,18 +247,10 @@ fn input_gradient(
     batch: usize,
     out: usize,
 ) {
-    let mine: Vec<Chunk> = chunks
-        .iter()
-        .copied()
-        .filter(|c| c.input == input)
-        .collect();
-    let mut per_chunk: Vec<Vec<&mut [f32]>> =
-        (0..mine.len()).map(|_| Vec::with_capacity(batch)).collect();
+    let mine: Vec<Chunk> = chunks.iter().copied().filter(|c| c.input == input).collect();
+    let mut per_chunk: Vec<Vec<&mut [f32]>> = (0..mine.len()).map(|_| Vec::with_capacity(batch)).collect();
     for row in dx.chunks_exact_mut(width) {
-        for (rows, piece) in per_chunk
-            .iter_mut()
-            .zip(split_lengths(row, mine.iter().map(|c| c.len)))
-        {
+        for (rows, piece) in per_chunk.iter_mut().zip(split_lengths(row, mine.iter().map(|c| c.len))) {
             rows.push(piece);
         }
     }
@@ -336,12 +288,7 @@ fn weight_gradient(
     if batch * (total + out) < total * out {
         let mut row0 = 0;
         for (lhs, &rows) in data.into_iter().zip(widths) {
-            slot.add_factor(Factor {
-                row0,
-                rows,
-                lhs,
-                rhs: Arc::clone(&dy),
-            });
+            slot.add_factor(Factor { row0, rows, lhs, rhs: Arc::clone(&dy) });
             row0 += rows;
         }
         return;
@@ -350,27 +297,14 @@ fn weight_gradient(
         let pieces = split_lengths(dw, chunks.iter().map(|c| c.len * out));
         pieces.into_par_iter().zip(chunks).for_each(|(piece, c)| {
             let x = MatRef::strided(&data[c.input][c.start..], batch, c.len, widths[c.input]);
-            sgemm(
-                MatMut::row_major(piece, c.len, out),
-                !overwrite,
-                x.t(),
-                MatRef::row_major(&dy, batch, out),
-            );
+            sgemm(MatMut::row_major(piece, c.len, out), !overwrite, x.t(), MatRef::row_major(&dy, batch, out));
         });
     });
     data.into_iter().for_each(|v| pool::F32.give(v));
 }
 
 /// `dst = x[:, chunk] x W[chunk rows, :]` for one chunk (`dst` is `[batch, out]`).
-fn chunk_product(
-    x: &[f32],
-    width: usize,
-    batch: usize,
-    c: Chunk,
-    w: &[f32],
-    out: usize,
-    dst: &mut [f32],
-) {
+fn chunk_product(x: &[f32], width: usize, batch: usize, c: Chunk, w: &[f32], out: usize, dst: &mut [f32]) {
     let lhs = MatRef::strided(&x[c.start..], batch, c.len, width);
     let rhs = MatRef::row_major(&w[c.w_row * out..], c.len, out);
     sgemm(MatMut::row_major(dst, batch, out), false, lhs, rhs);
@@ -396,9 +330,7 @@ mod tests {
     use super::*;
 
     fn random(len: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
-        (0..len)
-            .map(|_| rng.random_range(-64i32..=64) as f32 / 64.0)
-            .collect()
+        (0..len).map(|_| rng.random_range(-64i32..=64) as f32 / 64.0).collect()
     }
 
     /// Forward and gradients of `sum(r * dense([a, b]))` against direct f64 formulas, with a
@@ -408,11 +340,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let (wa, wb, out) = (CHUNK_ROWS + 37, 5, 4);
         // Batch 3 stores the weight gradient as low-rank factors, batch 9 as a dense array.
-        for (batch, activation) in [
-            (3, Activation::Identity),
-            (3, Activation::Relu),
-            (9, Activation::Relu),
-        ] {
+        for (batch, activation) in [(3, Activation::Identity), (3, Activation::Relu), (9, Activation::Relu)] {
             let (a, b) = (random(batch * wa, &mut rng), random(batch * wb, &mut rng));
             let w = random((wa + wb) * out, &mut rng);
             let bias = random(out, &mut rng);
@@ -422,51 +350,26 @@ mod tests {
             let bt = dev.tensor_from_vec(b.clone(), (batch, wb));
             let wp = Param::new("w", vec![wa + wb, out], w.clone()).unwrap();
             let bp = Param::new("b", vec![out], bias.clone()).unwrap();
-            let spec = DenseSpec {
-                activation,
-                input_grad: true,
-            };
+            let spec = DenseSpec { activation, input_grad: true };
             let y = dense(vec![at.leaky_trace(), bt.leaky_trace()], &wp, &bp, &spec).unwrap();
             let y_values = y.retaped::<NoneTape>().as_vec();
-            let grads = (y * dev.tensor_from_vec(r.clone(), (batch, out)))
-                .sum()
-                .backward();
+            let grads = (y * dev.tensor_from_vec(r.clone(), (batch, out))).sum().backward();
 
             let x: Vec<Vec<f64>> = (0..batch)
                 .map(|n| {
-                    a[n * wa..(n + 1) * wa]
-                        .iter()
-                        .chain(&b[n * wb..(n + 1) * wb])
-                        .map(|&v| f64::from(v))
-                        .collect()
+                    a[n * wa..(n + 1) * wa].iter().chain(&b[n * wb..(n + 1) * wb]).map(|&v| f64::from(v)).collect()
                 })
                 .collect();
-            let (mut dw, mut db, mut dx) = (
-                vec![0.0f64; w.len()],
-                vec![0.0f64; out],
-                vec![vec![0.0f64; wa + wb]; batch],
-            );
+            let (mut dw, mut db, mut dx) =
+                (vec![0.0f64; w.len()], vec![0.0f64; out], vec![vec![0.0f64; wa + wb]; batch]);
             for n in 0..batch {
                 for o in 0..out {
-                    let z: f64 = f64::from(bias[o])
-                        + (0..wa + wb)
-                            .map(|i| x[n][i] * f64::from(w[i * out + o]))
-                            .sum::<f64>();
-                    let yv = if activation == Activation::Relu {
-                        z.max(0.0)
-                    } else {
-                        z
-                    };
+                    let z: f64 =
+                        f64::from(bias[o]) + (0..wa + wb).map(|i| x[n][i] * f64::from(w[i * out + o])).sum::<f64>();
+                    let yv = if activation == Activation::Relu { z.max(0.0) } else { z };
                     let got = f64::from(y_values[n * out + o]);
-                    assert!(
-                        (got - yv).abs() < 1e-4 * yv.abs().max(1.0),
-                        "y[{n},{o}] {got} vs {yv}"
-                    );
-                    let d = if activation == Activation::Relu && z <= 0.0 {
-                        0.0
-                    } else {
-                        f64::from(r[n * out + o])
-                    };
+                    assert!((got - yv).abs() < 1e-4 * yv.abs().max(1.0), "y[{n},{o}] {got} vs {yv}");
+                    let d = if activation == Activation::Relu && z <= 0.0 { 0.0 } else { f64::from(r[n * out + o]) };
                     db[o] += d;
                     for i in 0..wa + wb {
                         dw[i * out + o] += d * x[n][i];
@@ -477,10 +380,7 @@ mod tests {
             let close = |what: &str, got: &[f32], want: &[f64]| {
                 assert_eq!(got.len(), want.len());
                 for (i, (g, w)) in got.iter().zip(want).enumerate() {
-                    assert!(
-                        (f64::from(*g) - w).abs() < 1e-4 * w.abs().max(1.0),
-                        "{what}[{i}]: {g} vs {w}"
-                    );
+                    assert!((f64::from(*g) - w).abs() < 1e-4 * w.abs().max(1.0), "{what}[{i}]: {g} vs {w}");
                 }
             };
             close("dw", &wp.grad_values().unwrap(), &dw);
@@ -495,26 +395,14 @@ mod tests {
     #[test]
     fn mismatched_shapes_are_errors() {
         let dev = Cpu::default();
-        let spec = DenseSpec {
-            activation: Activation::Identity,
-            input_grad: false,
-        };
+        let spec = DenseSpec { activation: Activation::Identity, input_grad: false };
         let w = Param::new("w", vec![4, 2], vec![0.0; 8]).unwrap();
         let b = Param::new("b", vec![2], vec![0.0; 2]).unwrap();
         let x3: Tensor<Shape2, f32, Cpu> = dev.zeros_like(&(1, 3));
-        assert!(matches!(
-            dense(vec![x3], &w, &b, &spec),
-            Err(PolicyError::Input { .. })
-        ));
+        assert!(matches!(dense(vec![x3], &w, &b, &spec), Err(PolicyError::Input { .. })));
         let (x2, y2): (Tensor<Shape2, f32, Cpu>, Tensor<Shape2, f32, Cpu>) =
             (dev.zeros_like(&(1, 2)), dev.zeros_like(&(2, 2)));
-        assert!(matches!(
-            dense(vec![x2, y2], &w, &b, &spec),
-            Err(PolicyError::Input { .. })
-        ));
-        assert!(matches!(
-            dense(Vec::<Tensor<Shape2, f32, Cpu>>::new(), &w, &b, &spec),
-            Err(PolicyError::Input { .. })
-        ));
+        assert!(matches!(dense(vec![x2, y2], &w, &b, &spec), Err(PolicyError::Input { .. })));
+        assert!(matches!(dense(Vec::<Tensor<Shape2, f32, Cpu>>::new(), &w, &b, &spec), Err(PolicyError::Input { .. })));
     }
 }

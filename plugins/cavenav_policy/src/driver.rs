@@ -141,17 +141,11 @@ impl PolicyModel {
         let two = match batch.images {
             ImageData::U8(px) => {
                 let images = [px, px].concat();
-                self.net.predict(&InputBatch {
-                    images: ImageData::U8(&images),
-                    lidar: &lidar,
-                })
+                self.net.predict(&InputBatch { images: ImageData::U8(&images), lidar: &lidar })
             }
             ImageData::F32(px) => {
                 let images = [px, px].concat();
-                self.net.predict(&InputBatch {
-                    images: ImageData::F32(&images),
-                    lidar: &lidar,
-                })
+                self.net.predict(&InputBatch { images: ImageData::F32(&images), lidar: &lidar })
             }
         }?;
         Ok(two.row(0).to_vec())
@@ -243,10 +237,7 @@ pub struct PolicyDriverSettings {
 
 impl Default for PolicyDriverSettings {
     fn default() -> Self {
-        Self {
-            chunk_size: 64,
-            nudge_oscillation: false,
-        }
+        Self { chunk_size: 64, nudge_oscillation: false }
     }
 }
 
@@ -288,9 +279,7 @@ impl Plugin for PolicyDriverPlugin {
         {
             tracing::error!("policy driver: {e}");
         }
-        if self.settings.nudge_oscillation
-            && (preset.episode.oscillation_window as usize) < NUDGE_WINDOW
-        {
+        if self.settings.nudge_oscillation && (preset.episode.oscillation_window as usize) < NUDGE_WINDOW {
             tracing::warn!(
                 "policy driver: the oscillation nudge needs episode.oscillation_window >= {NUDGE_WINDOW} \
                  (it is {}); it will never fire",
@@ -303,11 +292,7 @@ impl Plugin for PolicyDriverPlugin {
 /// Whether the last [`NUDGE_WINDOW`] actions of `recent` (oldest first) alternate between left
 /// and right turns.
 pub fn alternates_turns(recent: &[Action]) -> bool {
-    let Some(tail) = recent
-        .len()
-        .checked_sub(NUDGE_WINDOW)
-        .map(|start| &recent[start..])
-    else {
+    let Some(tail) = recent.len().checked_sub(NUDGE_WINDOW).map(|start| &recent[start..]) else {
         return false;
     };
     tail.iter().all(|a| *a != Action::Forward) && tail.windows(2).all(|w| w[0] != w[1])
@@ -366,12 +351,10 @@ fn decide_in(
     scratch: &mut PolicyScratch,
 ) {
     scratch.agents.clear();
-    scratch
-        .agents
-        .extend(agents.iter().filter_map(|(entity, in_env, _)| {
-            let (env, episode) = episodes.get(in_env.0).ok()?;
-            (episode.status == EpisodeStatus::Running).then_some((env.slot, entity))
-        }));
+    scratch.agents.extend(agents.iter().filter_map(|(entity, in_env, _)| {
+        let (env, episode) = episodes.get(in_env.0).ok()?;
+        (episode.status == EpisodeStatus::Running).then_some((env.slot, entity))
+    }));
     if scratch.agents.is_empty() {
         return;
     }
@@ -391,11 +374,8 @@ fn decide_in(
         });
         return;
     };
-    let indices: Result<Vec<usize>, String> = layout
-        .specs()
-        .iter()
-        .map(|spec| features.index_of(&spec.name).ok_or_else(|| spec.name.clone()))
-        .collect();
+    let indices: Result<Vec<usize>, String> =
+        layout.specs().iter().map(|spec| features.index_of(&spec.name).ok_or_else(|| spec.name.clone())).collect();
     let indices = match indices {
         Ok(indices) => indices,
         Err(feature) => {
@@ -460,9 +440,7 @@ fn decide_in(
                 continue;
             };
             let nudge = settings.nudge_oscillation
-                && episodes
-                    .get(in_env.0)
-                    .is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
+                && episodes.get(in_env.0).is_ok_and(|(_, e)| alternates_turns(&e.recent_actions));
             let next = if nudge { Action::Forward } else { predicted };
             scratch.decisions.push((entity, next));
         }
@@ -514,28 +492,14 @@ mod tests {
     fn observation(rng: &mut ChaCha8Rng) -> (Lidar, Camera) {
         let ranges = (0..5).map(|_| rng.random_range(0.0f32..12.4)).collect();
         let pixels = (0..8 * 6 * 3).map(|_| rng.random::<u8>()).collect();
-        (
-            Lidar {
-                ranges,
-                hit_goal: vec![false; 5],
-            },
-            Camera {
-                width: 8,
-                height: 6,
-                pixels,
-            },
-        )
+        (Lidar { ranges, hit_goal: vec![false; 5] }, Camera { width: 8, height: 6, pixels })
     }
 
     /// The network's probabilities for one observation, predicted alone.
     fn predict_one(net: &PolicyNet, lidar: &Lidar, camera: &Camera) -> Predictions {
         let mut scan = lidar.ranges.clone();
         net.normalization().normalize_lidar(&mut scan);
-        net.predict(&InputBatch {
-            images: ImageData::U8(&camera.pixels),
-            lidar: &scan,
-        })
-        .unwrap()
+        net.predict(&InputBatch { images: ImageData::U8(&camera.pixels), lidar: &scan }).unwrap()
     }
 
     fn test_app(net: &PolicyNet, settings: PolicyDriverSettings) -> App {
@@ -550,16 +514,10 @@ mod tests {
 
     /// Spawns an environment with a running episode and its agent; returns the agent.
     fn spawn_agent(app: &mut App, slot: u32, obs: (Lidar, Camera)) -> Entity {
-        let episode = Episode {
-            status: EpisodeStatus::Running,
-            max_steps: 100,
-            ..Default::default()
-        };
+        let episode = Episode { status: EpisodeStatus::Running, max_steps: 100, ..Default::default() };
         let env = app.world_mut().spawn((Environment { slot }, episode)).id();
         let (lidar, camera) = obs;
-        app.world_mut()
-            .spawn((Agent, InEnv(env), PolicyDriven, lidar, camera, Action::Left))
-            .id()
+        app.world_mut().spawn((Agent, InEnv(env), PolicyDriven, lidar, camera, Action::Left)).id()
     }
 
     fn tick(app: &mut App) {
@@ -568,41 +526,18 @@ mod tests {
 
     #[test]
     fn a_model_that_does_not_fit_the_preset_is_refused_with_every_mismatch() {
-        let net = PolicyNet::init(
-            &ModelConfig {
-                lidar_rays: 10,
-                ..small_config()
-            },
-            1,
-        )
-        .unwrap();
+        let net = PolicyNet::init(&ModelConfig { lidar_rays: 10, ..small_config() }, 1).unwrap();
         let mut preset = small_preset();
         preset.lidar.normaliser = 20.0;
         let err = PolicyModel::new(net, &preset).unwrap_err();
-        let PolicyDriverError::Mismatch {
-            model, mismatches, ..
-        } = &err
-        else {
-            panic!("{err}")
-        };
+        let PolicyDriverError::Mismatch { model, mismatches, .. } = &err else { panic!("{err}") };
         assert_eq!(model, "small");
-        assert_eq!(
-            mismatches,
-            &[
-                "LiDAR rays: model 10, preset 5",
-                "LiDAR divisor: model 13.3, preset 20"
-            ]
-        );
+        assert_eq!(mismatches, &["LiDAR rays: model 10, preset 5", "LiDAR divisor: model 13.3, preset 20"]);
         let text = err.to_string();
-        assert!(
-            text.contains("preset `small`") && text.contains("LiDAR rays"),
-            "{text}"
-        );
+        assert!(text.contains("preset `small`") && text.contains("LiDAR rays"), "{text}");
         let net = PolicyNet::init(&small_config(), 1).unwrap();
         assert!(PolicyModel::new(net.clone(), &small_preset()).is_ok());
-        let e = PolicyModel::new(net, &Preset::paper())
-            .unwrap_err()
-            .to_string();
+        let e = PolicyModel::new(net, &Preset::paper()).unwrap_err().to_string();
         assert!(e.contains("camera width: model 8, preset 64"), "{e}");
         assert!(e.contains("camera height: model 6, preset 64"), "{e}");
     }
@@ -629,29 +564,17 @@ mod tests {
     ) -> Vec<Vec<u32>> {
         let mut out = vec![Vec::new(); obs.len()];
         for chunk in order.chunks(size) {
-            let images: Vec<u8> = chunk
-                .iter()
-                .flat_map(|&i| obs[i].1.pixels.clone())
-                .collect();
-            let mut lidar: Vec<f32> = chunk
-                .iter()
-                .flat_map(|&i| obs[i].0.ranges.clone())
-                .collect();
+            let images: Vec<u8> = chunk.iter().flat_map(|&i| obs[i].1.pixels.clone()).collect();
+            let mut lidar: Vec<f32> = chunk.iter().flat_map(|&i| obs[i].0.ranges.clone()).collect();
             model.net().normalization().normalize_lidar(&mut lidar);
-            let batch = InputBatch {
-                images: ImageData::U8(&images),
-                lidar: &lidar,
-            };
+            let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
             let probs = if raw {
                 model.net().predict(&batch).unwrap().as_slice().to_vec()
             } else {
                 model.probabilities(&batch).unwrap()
             };
             for (row, &i) in chunk.iter().enumerate() {
-                out[i] = probs[row * 3..row * 3 + 3]
-                    .iter()
-                    .map(|v| v.to_bits())
-                    .collect();
+                out[i] = probs[row * 3..row * 3 + 3].iter().map(|v| v.to_bits()).collect();
             }
         }
         out
@@ -659,11 +582,7 @@ mod tests {
 
     /// Checks that each sample's probabilities are the same bits in batches of every size and
     /// order, and returns how many samples `PolicyNet::predict` alone changes.
-    fn check_batch_independence(
-        model: &PolicyModel,
-        obs: &[(Lidar, Camera)],
-        sizes: &[usize],
-    ) -> usize {
+    fn check_batch_independence(model: &PolicyModel, obs: &[(Lidar, Camera)], sizes: &[usize]) -> usize {
         let n = obs.len();
         let forward: Vec<usize> = (0..n).collect();
         let reversed: Vec<usize> = forward.iter().rev().copied().collect();
@@ -675,10 +594,7 @@ mod tests {
                     assert_eq!(got, reference, "PolicyNet::predict, batches of {size}");
                 }
                 let got = bits_in_batches(model, false, obs, order, size);
-                assert_eq!(
-                    got, reference,
-                    "PolicyModel::probabilities, batches of {size}"
-                );
+                assert_eq!(got, reference, "PolicyModel::probabilities, batches of {size}");
             }
         }
         let single = bits_in_batches(model, true, obs, &forward, 1);
@@ -693,35 +609,18 @@ mod tests {
         let obs: Vec<_> = (0..67).map(|_| observation(&mut rng)).collect();
         let changed = check_batch_independence(&model, &obs, &[1, 2, 3, 5, 8, 16, 17, 33, 64, 66]);
         // Why `probabilities` pads single samples: gemm's matrix-vector kernel rounds otherwise.
-        assert!(
-            changed > 0,
-            "batch-1 predictions now match; the padding could go"
-        );
+        assert!(changed > 0, "batch-1 predictions now match; the padding could go");
     }
 
     #[test]
     fn paper_network_predictions_do_not_depend_on_the_batch() {
-        let model = PolicyModel::new(
-            PolicyNet::init(&ModelConfig::paper(), 9).unwrap(),
-            &Preset::paper(),
-        )
-        .unwrap();
+        let model = PolicyModel::new(PolicyNet::init(&ModelConfig::paper(), 9).unwrap(), &Preset::paper()).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(12);
         let obs: Vec<(Lidar, Camera)> = (0..5)
             .map(|_| {
                 let ranges = (0..20).map(|_| rng.random_range(0.0f32..12.4)).collect();
                 let pixels = (0..64 * 64 * 3).map(|_| rng.random::<u8>()).collect();
-                (
-                    Lidar {
-                        ranges,
-                        hit_goal: vec![false; 20],
-                    },
-                    Camera {
-                        width: 64,
-                        height: 64,
-                        pixels,
-                    },
-                )
+                (Lidar { ranges, hit_goal: vec![false; 20] }, Camera { width: 64, height: 64, pixels })
             })
             .collect();
         check_batch_independence(&model, &obs, &[1, 2, 3]);
@@ -732,20 +631,12 @@ mod tests {
         let net = PolicyNet::init(&small_config(), 5).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let obs: Vec<_> = (0..9).map(|_| observation(&mut rng)).collect();
-        let expected: Vec<Action> = obs
-            .iter()
-            .map(|(l, c)| Action::from_label(predict_one(&net, l, c).argmax(0) as u8).unwrap())
-            .collect();
+        let expected: Vec<Action> =
+            obs.iter().map(|(l, c)| Action::from_label(predict_one(&net, l, c).argmax(0) as u8).unwrap()).collect();
         // The random network must not answer the same for everyone, or the test proves little.
         assert!(expected.iter().any(|a| *a != expected[0]), "{expected:?}");
         for chunk_size in [1, 4, 64] {
-            let mut app = test_app(
-                &net,
-                PolicyDriverSettings {
-                    chunk_size,
-                    ..Default::default()
-                },
-            );
+            let mut app = test_app(&net, PolicyDriverSettings { chunk_size, ..Default::default() });
             // Spawned in reverse slot order: decisions must not depend on storage order.
             let agents: Vec<Entity> = (0..obs.len())
                 .rev()
@@ -795,36 +686,19 @@ mod tests {
             .unwrap();
         let top = Action::from_label(predict_one(&net, &obs.0, &obs.1).argmax(0) as u8).unwrap();
         for nudge in [false, true] {
-            let settings = PolicyDriverSettings {
-                nudge_oscillation: nudge,
-                ..Default::default()
-            };
+            let settings = PolicyDriverSettings { nudge_oscillation: nudge, ..Default::default() };
             let mut app = test_app(&net, settings);
             let agent = spawn_agent(&mut app, 0, obs.clone());
             let env = app.world().get::<InEnv>(agent).unwrap().0;
             // Tick 1: history left, right, left, right -> forward with the nudge.
-            app.world_mut()
-                .get_mut::<Episode>(env)
-                .unwrap()
-                .recent_actions = vec![Forward, Left, Right, Left, Right];
+            app.world_mut().get_mut::<Episode>(env).unwrap().recent_actions = vec![Forward, Left, Right, Left, Right];
             tick(&mut app);
             let expected = if nudge { Forward } else { top };
-            assert_eq!(
-                *app.world().get::<Action>(agent).unwrap(),
-                expected,
-                "nudge {nudge}"
-            );
+            assert_eq!(*app.world().get::<Action>(agent).unwrap(), expected, "nudge {nudge}");
             // Tick 2: the history no longer alternates -> the network's choice again.
-            app.world_mut()
-                .get_mut::<Episode>(env)
-                .unwrap()
-                .recent_actions = vec![Left, Right, Left, Right, Forward];
+            app.world_mut().get_mut::<Episode>(env).unwrap().recent_actions = vec![Left, Right, Left, Right, Forward];
             tick(&mut app);
-            assert_eq!(
-                *app.world().get::<Action>(agent).unwrap(),
-                top,
-                "nudge {nudge}"
-            );
+            assert_eq!(*app.world().get::<Action>(agent).unwrap(), top, "nudge {nudge}");
         }
     }
 
@@ -842,11 +716,7 @@ mod tests {
         assert_eq!(*app.world().get::<Action>(agent).unwrap(), Action::Left);
         // A camera of another size: that agent is skipped, the others still decide.
         let mut app = test_app(&net, PolicyDriverSettings::default());
-        let small = Camera {
-            width: 4,
-            height: 6,
-            pixels: vec![0; 4 * 6 * 3],
-        };
+        let small = Camera { width: 4, height: 6, pixels: vec![0; 4 * 6 * 3] };
         let odd = spawn_agent(&mut app, 0, (lidar.clone(), small));
         let good = spawn_agent(&mut app, 1, (lidar.clone(), camera.clone()));
         tick(&mut app);

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::sgemm::{MatMut, MatRef, sgemm_scaled};
+use crate::sgemm::{sgemm_scaled, MatMut, MatRef};
 
 /// Rows of the parameter updated per parallel task of a low-rank update.
 const UPDATE_ROWS: usize = 2048;
@@ -40,14 +40,13 @@ impl Factor {
     fn apply(&self, w: &mut [f32], cols: usize, scale: f32) {
         let rank = self.rank();
         let rhs = MatRef::row_major(&self.rhs, rank, cols);
-        w[self.row0 * cols..(self.row0 + self.rows) * cols]
-            .par_chunks_mut(UPDATE_ROWS * cols)
-            .enumerate()
-            .for_each(|(band, dst)| {
+        w[self.row0 * cols..(self.row0 + self.rows) * cols].par_chunks_mut(UPDATE_ROWS * cols).enumerate().for_each(
+            |(band, dst)| {
                 let (i0, n) = (band * UPDATE_ROWS, dst.len() / cols);
                 let lhs = MatRef::strided(&self.lhs[i0..], rank, n, self.rows).t();
                 sgemm_scaled(MatMut::row_major(dst, n, cols), true, lhs, rhs, scale);
-            });
+            },
+        );
     }
 }
 
@@ -101,11 +100,7 @@ impl GradSlot {
         if self.is_empty() {
             return None;
         }
-        let mut g = if self.dense_filled {
-            self.dense.clone()
-        } else {
-            vec![0.0; len]
-        };
+        let mut g = if self.dense_filled { self.dense.clone() } else { vec![0.0; len] };
         for f in &self.factors {
             f.apply(&mut g, cols, 1.0);
         }
@@ -120,13 +115,11 @@ impl GradSlot {
             return false;
         }
         if self.dense_filled {
-            w.par_chunks_mut(CHUNK)
-                .zip(self.dense.par_chunks(CHUNK))
-                .for_each(|(w, g)| {
-                    for (w, g) in w.iter_mut().zip(g) {
-                        *w -= learning_rate * g;
-                    }
-                });
+            w.par_chunks_mut(CHUNK).zip(self.dense.par_chunks(CHUNK)).for_each(|(w, g)| {
+                for (w, g) in w.iter_mut().zip(g) {
+                    *w -= learning_rate * g;
+                }
+            });
         }
         for f in &self.factors {
             f.apply(w, cols, -learning_rate);
@@ -158,11 +151,7 @@ mod tests {
         slot.clear();
         assert!(slot.is_empty());
         slot.add(&[3.0, 4.0]);
-        assert_eq!(
-            slot.to_dense(2, 1).unwrap(),
-            [3.0, 4.0],
-            "stale values must not leak in"
-        );
+        assert_eq!(slot.to_dense(2, 1).unwrap(), [3.0, 4.0], "stale values must not leak in");
     }
 
     #[test]
@@ -172,18 +161,8 @@ mod tests {
         let mut slot = GradSlot::default();
         slot.add(&[1.0; 10]);
         let dy = Arc::new(vec![1.0, 2.0, 3.0, 4.0]); // [2 samples, 2 cols]
-        slot.add_factor(Factor {
-            row0: 0,
-            rows: 3,
-            lhs: vec![1.0, 0.0, 2.0, 0.0, 1.0, 1.0],
-            rhs: Arc::clone(&dy),
-        });
-        slot.add_factor(Factor {
-            row0: 3,
-            rows: 2,
-            lhs: vec![1.0, 1.0, 0.0, 2.0],
-            rhs: dy,
-        });
+        slot.add_factor(Factor { row0: 0, rows: 3, lhs: vec![1.0, 0.0, 2.0, 0.0, 1.0, 1.0], rhs: Arc::clone(&dy) });
+        slot.add_factor(Factor { row0: 3, rows: 2, lhs: vec![1.0, 1.0, 0.0, 2.0], rhs: dy });
         // Row i, col j: 1 + sum_s lhs[s][i] * dy[s][j].
         let want = [2.0, 3.0, 4.0, 5.0, 6.0, 9.0, 2.0, 3.0, 8.0, 11.0];
         assert_eq!(slot.to_dense(10, 2).unwrap(), want);

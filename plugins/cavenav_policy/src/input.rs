@@ -93,10 +93,10 @@ impl InputLayout {
                 });
             }
         }
-        let image = specs.iter().position(|s| s.kind == FeatureKind::Image).ok_or_else(|| PolicyError::Config {
-            name: config.name.clone(),
-            why: "no image input".into(),
-        })?;
+        let image = specs
+            .iter()
+            .position(|s| s.kind == FeatureKind::Image)
+            .ok_or_else(|| PolicyError::Config { name: config.name.clone(), why: "no image input".into() })?;
         Ok(Self {
             specs: specs.to_vec(),
             image,

@@ -14,16 +14,16 @@ mod pool;
 mod sgemm;
 mod train;
 
-pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
-pub use config::{FlopCount, InputNormalization, InputShape, ModelConfig, PAPER_INPUTS, ParamSpec};
-pub use conv::{Activation, Conv2dSpec, ConvGeometry, Padding, Shape4, conv2d};
-pub use dense::{DenseSpec, Shape2, dense};
+pub use checkpoint::{Checkpoint, CheckpointError, CHECKPOINT_FORMAT};
+pub use config::{FlopCount, InputNormalization, InputShape, ModelConfig, ParamSpec, PAPER_INPUTS};
+pub use conv::{conv2d, Activation, Conv2dSpec, ConvGeometry, Padding, Shape4};
+pub use dense::{dense, DenseSpec, Shape2};
 pub use driver::{
-    NUDGE_WINDOW, POLICY, PolicyDriven, PolicyDriverError, PolicyDriverPlugin, PolicyDriverSettings, PolicyModel,
-    PolicyScratch, PolicySystems, alternates_turns, check_features, check_fits, decide_policy,
+    alternates_turns, check_features, check_fits, decide_policy, PolicyDriven, PolicyDriverError, PolicyDriverPlugin,
+    PolicyDriverSettings, PolicyModel, PolicyScratch, PolicySystems, NUDGE_WINDOW, POLICY,
 };
 pub use error::PolicyError;
-pub use input::{ImageData, InputBatch, InputLayout, InputRows, Predictions, push_previous_action};
+pub use input::{push_previous_action, ImageData, InputBatch, InputLayout, InputRows, Predictions};
 pub use model::{ImageTensor, LidarTensor, LogitsTensor, PolicyNet};
 pub use param::Param;
 pub use train::{check_class_weights, StepStats, TrainConfig};
@@ -31,7 +31,7 @@ pub use train::{check_class_weights, StepStats, TrainConfig};
 /// The usual imports for running and training a policy.
 pub mod prelude {
     pub use crate::{
-        Checkpoint, ImageData, InputBatch, InputNormalization, ModelConfig, PolicyDriverPlugin,
-        PolicyDriverSettings, PolicyError, PolicyModel, PolicyNet, Predictions, TrainConfig,
+        Checkpoint, ImageData, InputBatch, InputNormalization, ModelConfig, PolicyDriverPlugin, PolicyDriverSettings,
+        PolicyError, PolicyModel, PolicyNet, Predictions, TrainConfig,
     };
 }

@@ -2,18 +2,18 @@
 
 use dfdx::prelude::{Cpu, Merge, NoneTape, ReshapeTo, Tape, Tensor, TensorFromVec};
 use dfdx::shapes::HasShape;
-use rand::SeedableRng;
 use rand::distr::{Distribution, Uniform};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::PolicyError;
 use crate::config::{InputNormalization, ModelConfig};
-use crate::conv::{Activation, Shape4, conv2d, conv2d_values};
-use crate::dense::{DenseSpec, Shape2, dense, dense_values};
+use crate::conv::{conv2d, conv2d_values, Activation, Shape4};
+use crate::dense::{dense, dense_values, DenseSpec, Shape2};
 use crate::input::{ImageData, InputBatch, InputLayout, Predictions};
 use crate::param::Param;
 use crate::pool;
+use crate::PolicyError;
 
 /// Images `[B, H, W, C]` as the network reads them (normalised, NHWC), on dfdx's CPU device.
 pub type ImageTensor<T = NoneTape> = Tensor<Shape4, f32, Cpu, T>;
@@ -67,11 +67,9 @@ impl PolicyNet {
                     None => vec![0.0; len],
                     Some((fan_in, fan_out)) => {
                         let limit = (6.0 / (fan_in + fan_out) as f64).sqrt() as f32;
-                        let dist = Uniform::new_inclusive(-limit, limit).map_err(|e| {
-                            PolicyError::Config {
-                                name: config.name.clone(),
-                                why: format!("Glorot limit {limit} of `{}`: {e}", spec.name),
-                            }
+                        let dist = Uniform::new_inclusive(-limit, limit).map_err(|e| PolicyError::Config {
+                            name: config.name.clone(),
+                            why: format!("Glorot limit {limit} of `{}`: {e}", spec.name),
                         })?;
                         let mut rng = ChaCha8Rng::seed_from_u64(seed);
                         rng.set_stream(i as u64);
@@ -123,24 +121,13 @@ impl PolicyNet {
         let mut it = params.into_iter();
         let mut take = |n: usize| -> Vec<Layer> {
             (0..n)
-                .map(|_| Layer {
-                    weight: it.next().expect("counted above"),
-                    bias: it.next().expect("counted above"),
-                })
+                .map(|_| Layer { weight: it.next().expect("counted above"), bias: it.next().expect("counted above") })
                 .collect()
         };
         let conv = take(config.conv_filters.len());
         let lidar = take(config.lidar_widths.len());
         let head = take(config.head_widths.len() + 1);
-        Ok(Self {
-            config: config.clone(),
-            normalization,
-            inputs,
-            device: Cpu::default(),
-            conv,
-            lidar,
-            head,
-        })
+        Ok(Self { config: config.clone(), normalization, inputs, device: Cpu::default(), conv, lidar, head })
     }
 
     /// The architecture.
@@ -155,10 +142,7 @@ impl PolicyNet {
 
     /// Replaces the input normalisation (checked): the image input's normaliser (when it is
     /// raw bytes) and the `lidar` feature's.
-    pub fn set_normalization(
-        &mut self,
-        normalization: InputNormalization,
-    ) -> Result<(), PolicyError> {
+    pub fn set_normalization(&mut self, normalization: InputNormalization) -> Result<(), PolicyError> {
         normalization.validate()?;
         self.inputs = self.inputs.with_normalization(&normalization);
         self.normalization = normalization;
@@ -194,11 +178,7 @@ impl PolicyNet {
 
     /// Every parameter, mutably.
     pub(crate) fn params_mut(&mut self) -> impl Iterator<Item = &mut Param> {
-        self.conv
-            .iter_mut()
-            .chain(&mut self.lidar)
-            .chain(&mut self.head)
-            .flat_map(|l| [&mut l.weight, &mut l.bias])
+        self.conv.iter_mut().chain(&mut self.lidar).chain(&mut self.head).flat_map(|l| [&mut l.weight, &mut l.bias])
     }
 
     fn layers(&self) -> impl Iterator<Item = &Layer> {
@@ -212,20 +192,13 @@ impl PolicyNet {
 
     /// Turns a batch of observations into the input tensors of [`PolicyNet::forward`]:
     /// images `[B, H, W, C]` (u8 divided by the image divisor) and LiDAR `[B, rays]`.
-    pub fn input_tensors(
-        &self,
-        batch: &InputBatch<'_>,
-    ) -> Result<(ImageTensor, LidarTensor), PolicyError> {
+    pub fn input_tensors(&self, batch: &InputBatch<'_>) -> Result<(ImageTensor, LidarTensor), PolicyError> {
         let c = &self.config;
         let n = self.batch_len(batch)?;
         let mut pixels = Vec::with_capacity(batch.images.len());
         self.normalize_images(batch, &mut pixels);
-        let images = self
-            .device
-            .try_tensor_from_vec(pixels, (n, c.image_height, c.image_width, c.image_channels))?;
-        let lidar = self
-            .device
-            .try_tensor_from_vec(batch.lidar.to_vec(), (n, c.vector_inputs()))?;
+        let images = self.device.try_tensor_from_vec(pixels, (n, c.image_height, c.image_width, c.image_channels))?;
+        let lidar = self.device.try_tensor_from_vec(batch.lidar.to_vec(), (n, c.vector_inputs()))?;
         Ok((images, lidar))
     }
 
@@ -267,10 +240,7 @@ impl PolicyNet {
             ImageData::U8(px) => {
                 let divisor = self.normalization.image_divisor;
                 let quotient: [f32; 256] = std::array::from_fn(|v| f32::from(v as u8) / divisor);
-                px.par_iter()
-                    .with_min_len(NORMALIZE_MIN_LEN)
-                    .map(|&v| quotient[usize::from(v)])
-                    .collect_into_vec(dst);
+                px.par_iter().with_min_len(NORMALIZE_MIN_LEN).map(|&v| quotient[usize::from(v)]).collect_into_vec(dst);
             }
             ImageData::F32(px) => {
                 dst.clear();
@@ -290,10 +260,7 @@ impl PolicyNet {
         if (h, w, ch) != (c.image_height, c.image_width, c.image_channels) {
             return Err(PolicyError::Input {
                 what: "image tensor",
-                expected: format!(
-                    "[B, {}, {}, {}]",
-                    c.image_height, c.image_width, c.image_channels
-                ),
+                expected: format!("[B, {}, {}, {}]", c.image_height, c.image_width, c.image_channels),
                 found: format!("[{n}, {h}, {w}, {ch}]"),
             });
         }
@@ -316,10 +283,7 @@ impl PolicyNet {
                 vec![l],
                 &layer.weight,
                 &layer.bias,
-                &DenseSpec {
-                    activation: Activation::Relu,
-                    input_grad: i > 0,
-                },
+                &DenseSpec { activation: Activation::Relu, input_grad: i > 0 },
             )?;
         }
         let spec = |i: usize| DenseSpec {
@@ -327,12 +291,7 @@ impl PolicyNet {
             // The fusion layer's inputs need gradients only if a branch has layers to train.
             input_grad: i > 0 || !self.conv.is_empty() || !self.lidar.is_empty(),
         };
-        let mut y = dense(
-            vec![image_features, l],
-            &self.head[0].weight,
-            &self.head[0].bias,
-            &spec(0),
-        )?;
+        let mut y = dense(vec![image_features, l], &self.head[0].weight, &self.head[0].bias, &spec(0))?;
         for (i, layer) in self.head.iter().enumerate().skip(1) {
             y = dense(vec![y], &layer.weight, &layer.bias, &spec(i))?;
         }
@@ -341,7 +300,11 @@ impl PolicyNet {
 
     /// The activation of head layer `i`: ReLU, except none on the last one (the logits).
     fn head_activation(&self, i: usize) -> Activation {
-        if i + 1 == self.head.len() { Activation::Identity } else { Activation::Relu }
+        if i + 1 == self.head.len() {
+            Activation::Identity
+        } else {
+            Activation::Relu
+        }
     }
 
     /// Action probabilities (softmax of the logits) of a batch, without recording a tape.
@@ -417,11 +380,8 @@ mod tests {
     #[test]
     fn init_is_deterministic_glorot_with_zero_biases() {
         let c = tiny_config();
-        let (a, b, other) = (
-            PolicyNet::init(&c, 5).unwrap(),
-            PolicyNet::init(&c, 5).unwrap(),
-            PolicyNet::init(&c, 6).unwrap(),
-        );
+        let (a, b, other) =
+            (PolicyNet::init(&c, 5).unwrap(), PolicyNet::init(&c, 5).unwrap(), PolicyNet::init(&c, 6).unwrap());
         for ((pa, pb), po) in a.params().zip(b.params()).zip(other.params()) {
             assert_eq!(pa.values(), pb.values(), "{}", pa.name());
             if pa.name().ends_with("bias") {
@@ -435,10 +395,7 @@ mod tests {
         let fusion = net.params().find(|p| p.name() == "head.0.weight").unwrap();
         let limit = (6.0f32 / (65_600.0 + 128.0)).sqrt();
         let max = fusion.values().iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        assert!(
-            max <= limit && max > 0.99 * limit,
-            "max |w| {max} vs limit {limit}"
-        );
+        assert!(max <= limit && max > 0.99 * limit, "max |w| {max} vs limit {limit}");
         let mean = fusion.values().iter().map(|v| f64::from(*v)).sum::<f64>() / fusion.len() as f64;
         assert!(mean.abs() < 0.01 * f64::from(limit), "mean {mean}");
     }
@@ -449,56 +406,21 @@ mod tests {
         let net = PolicyNet::init(&c, 3).unwrap();
         let images: Vec<u8> = (0..2 * 6 * 5 * 2).map(|i| (i * 7 % 256) as u8).collect();
         let lidar = vec![0.5f32; 8];
-        let p = net
-            .predict(&InputBatch {
-                images: ImageData::U8(&images),
-                lidar: &lidar,
-            })
-            .unwrap();
+        let p = net.predict(&InputBatch { images: ImageData::U8(&images), lidar: &lidar }).unwrap();
         assert_eq!(p.len(), 2);
         assert!((p.row(1).iter().sum::<f32>() - 1.0).abs() < 1e-5);
         // u8 input == f32 input / 255.
         let f: Vec<f32> = images.iter().map(|&v| f32::from(v) / 255.0).collect();
-        assert_eq!(
-            p,
-            net.predict(&InputBatch {
-                images: ImageData::F32(&f),
-                lidar: &lidar
-            })
-            .unwrap()
-        );
+        assert_eq!(p, net.predict(&InputBatch { images: ImageData::F32(&f), lidar: &lidar }).unwrap());
         // A batch's rows equal single-sample predictions.
-        let one = net
-            .predict(&InputBatch {
-                images: ImageData::U8(&images[60..]),
-                lidar: &lidar[4..],
-            })
-            .unwrap();
+        let one = net.predict(&InputBatch { images: ImageData::U8(&images[60..]), lidar: &lidar[4..] }).unwrap();
         for (a, b) in one.row(0).iter().zip(p.row(1)) {
             assert!((a - b).abs() < 1e-6);
         }
-        let short = net.predict(&InputBatch {
-            images: ImageData::U8(&images[1..]),
-            lidar: &lidar,
-        });
-        assert!(matches!(
-            short,
-            Err(PolicyError::Input {
-                what: "image batch",
-                ..
-            })
-        ));
-        let ragged = net.predict(&InputBatch {
-            images: ImageData::U8(&images),
-            lidar: &lidar[1..],
-        });
-        assert!(matches!(
-            ragged,
-            Err(PolicyError::Input {
-                what: "LiDAR batch",
-                ..
-            })
-        ));
+        let short = net.predict(&InputBatch { images: ImageData::U8(&images[1..]), lidar: &lidar });
+        assert!(matches!(short, Err(PolicyError::Input { what: "image batch", .. })));
+        let ragged = net.predict(&InputBatch { images: ImageData::U8(&images), lidar: &lidar[1..] });
+        assert!(matches!(ragged, Err(PolicyError::Input { what: "LiDAR batch", .. })));
     }
 
     #[test]
@@ -534,12 +456,7 @@ mod tests {
     #[test]
     fn other_architectures_run_from_the_same_code() {
         for c in [
-            ModelConfig {
-                conv_stride: 2,
-                conv_filters: vec![4, 4, 4],
-                head_widths: vec![8],
-                ..tiny_config()
-            },
+            ModelConfig { conv_stride: 2, conv_filters: vec![4, 4, 4], head_widths: vec![8], ..tiny_config() },
             ModelConfig {
                 conv_filters: vec![],
                 lidar_widths: vec![],
@@ -547,20 +464,12 @@ mod tests {
                 actions: 4,
                 ..tiny_config()
             },
-            ModelConfig {
-                conv_padding: crate::Padding::Valid,
-                ..tiny_config()
-            },
+            ModelConfig { conv_padding: crate::Padding::Valid, ..tiny_config() },
         ] {
             let net = PolicyNet::init(&c, 0).unwrap();
             assert_eq!(net.num_params(), c.num_params().unwrap());
             let images = vec![100u8; 6 * 5 * 2];
-            let p = net
-                .predict(&InputBatch {
-                    images: ImageData::U8(&images),
-                    lidar: &[0.1, 0.2, 0.3, 0.4],
-                })
-                .unwrap();
+            let p = net.predict(&InputBatch { images: ImageData::U8(&images), lidar: &[0.1, 0.2, 0.3, 0.4] }).unwrap();
             assert_eq!(p.row(0).len(), c.actions);
         }
     }

@@ -8,8 +8,8 @@
 
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
-use crate::PolicyError;
 use crate::grad::GradSlot;
+use crate::PolicyError;
 
 /// A named parameter tensor (f32, row-major, shape given by `shape`).
 #[derive(Debug)]
@@ -23,11 +23,7 @@ pub struct Param {
 impl Param {
     /// A parameter named `name` (checkpoint key, e.g. `conv.0.weight`) of the given row-major
     /// shape. Fails if `values` does not hold exactly `shape.product()` elements.
-    pub fn new(
-        name: impl Into<String>,
-        shape: Vec<usize>,
-        values: Vec<f32>,
-    ) -> Result<Self, PolicyError> {
+    pub fn new(name: impl Into<String>, shape: Vec<usize>, values: Vec<f32>) -> Result<Self, PolicyError> {
         let name = name.into();
         let expected: usize = shape.iter().product();
         if values.len() != expected {
@@ -37,12 +33,7 @@ impl Param {
                 found: format!("{} values", values.len()),
             });
         }
-        Ok(Self {
-            name,
-            shape,
-            value: Arc::new(values),
-            grad: Arc::default(),
-        })
+        Ok(Self { name, shape, value: Arc::new(values), grad: Arc::default() })
     }
 
     /// The name used in checkpoints, e.g. `conv.0.weight`.
@@ -95,11 +86,7 @@ impl Param {
     pub(crate) fn sgd_update(&mut self, learning_rate: f32) -> bool {
         let grad = Arc::clone(&self.grad);
         let cols = self.cols();
-        lock(&grad).apply_sgd(
-            Arc::make_mut(&mut self.value).as_mut_slice(),
-            cols,
-            learning_rate,
-        )
+        lock(&grad).apply_sgd(Arc::make_mut(&mut self.value).as_mut_slice(), cols, learning_rate)
     }
 
     /// Forgets any accumulated gradient.

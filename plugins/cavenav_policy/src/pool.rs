@@ -25,19 +25,13 @@ pub(crate) static BOOL: Pool<bool> = Pool::new();
 
 impl<T: Copy + Default> Pool<T> {
     const fn new() -> Self {
-        Self {
-            idle: Mutex::new(Vec::new()),
-        }
+        Self { idle: Mutex::new(Vec::new()) }
     }
 
     /// The smallest idle buffer that can hold `len` elements without reallocating.
     fn best_fit(&self, len: usize) -> Option<Vec<T>> {
         let mut idle = self.idle.lock().unwrap_or_else(PoisonError::into_inner);
-        let best = idle
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| b.capacity() >= len)
-            .min_by_key(|(_, b)| b.capacity());
+        let best = idle.iter().enumerate().filter(|(_, b)| b.capacity() >= len).min_by_key(|(_, b)| b.capacity());
         best.map(|(i, _)| i).map(|i| idle.swap_remove(i))
     }
 
@@ -86,11 +80,7 @@ mod tests {
         let ptr = a.as_ptr();
         pool.give(a);
         let b = pool.take(600);
-        assert_eq!(
-            (b.len(), b.as_ptr()),
-            (600, ptr),
-            "the idle buffer is reused, not reallocated"
-        );
+        assert_eq!((b.len(), b.as_ptr()), (600, ptr), "the idle buffer is reused, not reallocated");
         let c = pool.take(10);
         assert_eq!(c.len(), 10);
         pool.give(b);

@@ -37,13 +37,7 @@ impl<'a> MatRef<'a> {
     /// from the same shapes, so a failure here is a bug in this crate, not bad input.
     pub(crate) fn strided(data: &'a [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
         check_strided(data.len(), rows, cols, row_stride);
-        Self {
-            data,
-            rows,
-            cols,
-            row_stride,
-            col_stride: 1,
-        }
+        Self { data, rows, cols, row_stride, col_stride: 1 }
     }
 
     /// A contiguous `rows x cols` row-major matrix.
@@ -60,24 +54,12 @@ impl<'a> MatRef<'a> {
             "{rows} windows of {cols} (step {step}) do not fit in {} elements",
             data.len()
         );
-        Self {
-            data,
-            rows,
-            cols,
-            row_stride: step,
-            col_stride: 1,
-        }
+        Self { data, rows, cols, row_stride: step, col_stride: 1 }
     }
 
     /// The transposed view (no copy).
     pub(crate) fn t(self) -> Self {
-        Self {
-            rows: self.cols,
-            cols: self.rows,
-            row_stride: self.col_stride,
-            col_stride: self.row_stride,
-            ..self
-        }
+        Self { rows: self.cols, cols: self.rows, row_stride: self.col_stride, col_stride: self.row_stride, ..self }
     }
 }
 
@@ -92,19 +74,9 @@ pub(crate) struct MatMut<'a> {
 
 impl<'a> MatMut<'a> {
     /// A `rows x cols` row-major matrix whose rows are `row_stride` elements apart.
-    pub(crate) fn strided(
-        data: &'a mut [f32],
-        rows: usize,
-        cols: usize,
-        row_stride: usize,
-    ) -> Self {
+    pub(crate) fn strided(data: &'a mut [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
         check_strided(data.len(), rows, cols, row_stride);
-        Self {
-            data,
-            rows,
-            cols,
-            row_stride,
-        }
+        Self { data, rows, cols, row_stride }
     }
 
     /// A contiguous `rows x cols` row-major matrix.
@@ -131,13 +103,7 @@ pub(crate) fn sgemm(dst: MatMut<'_>, accumulate: bool, lhs: MatRef<'_>, rhs: Mat
 }
 
 /// `dst = scale * lhs x rhs` (or `dst += scale * lhs x rhs` when `accumulate`).
-pub(crate) fn sgemm_scaled(
-    dst: MatMut<'_>,
-    accumulate: bool,
-    lhs: MatRef<'_>,
-    rhs: MatRef<'_>,
-    scale: f32,
-) {
+pub(crate) fn sgemm_scaled(dst: MatMut<'_>, accumulate: bool, lhs: MatRef<'_>, rhs: MatRef<'_>, scale: f32) {
     assert_eq!(lhs.rows, dst.rows, "lhs rows vs dst rows");
     assert_eq!(rhs.cols, dst.cols, "rhs cols vs dst cols");
     assert_eq!(lhs.cols, rhs.rows, "inner dimensions");
@@ -217,12 +183,7 @@ mod tests {
         let want = naive(&a, &b, m, k, n);
 
         let mut c = vec![5.0; m * n];
-        sgemm(
-            MatMut::row_major(&mut c, m, n),
-            false,
-            MatRef::row_major(&a, m, k),
-            MatRef::row_major(&b, k, n),
-        );
+        sgemm(MatMut::row_major(&mut c, m, n), false, MatRef::row_major(&a, m, k), MatRef::row_major(&b, k, n));
         for (x, y) in c.iter().zip(&want) {
             assert!((x - y).abs() < 1e-4, "{x} vs {y}");
         }
@@ -230,12 +191,7 @@ mod tests {
         // (B^T A^T)^T = A B: multiply transposed views of transposed copies.
         let at: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
         let mut c2 = vec![1.0; m * n];
-        sgemm(
-            MatMut::row_major(&mut c2, m, n),
-            true,
-            MatRef::row_major(&at, k, m).t(),
-            MatRef::row_major(&b, k, n),
-        );
+        sgemm(MatMut::row_major(&mut c2, m, n), true, MatRef::row_major(&at, k, m).t(), MatRef::row_major(&b, k, n));
         for (x, y) in c2.iter().zip(&want) {
             assert!((x - (y + 1.0)).abs() < 1e-4, "{x} vs {y} + 1");
         }
@@ -253,9 +209,7 @@ mod tests {
             MatRef::windows(&data, 4, 3, 2),
             MatRef::row_major(&kernel, 3, 1),
         );
-        let want: Vec<f32> = (0..4)
-            .map(|r| (0..3).map(|j| data[2 * r + j] * kernel[j]).sum())
-            .collect();
+        let want: Vec<f32> = (0..4).map(|r| (0..3).map(|j| data[2 * r + j] * kernel[j]).sum()).collect();
         assert_eq!(out, want);
     }
 

@@ -5,9 +5,9 @@ use dfdx::prelude::{Backward, NoneTape, TensorFromVec, Trace};
 use dfdx::shapes::HasShape;
 use serde::{Deserialize, Serialize};
 
-use crate::PolicyError;
-use crate::input::{InputBatch, argmax};
+use crate::input::{argmax, InputBatch};
 use crate::model::PolicyNet;
+use crate::PolicyError;
 
 /// Optimiser settings. Defaults are the paper's: SGD, learning rate 0.01, no momentum, every
 /// sample weighted alike.
@@ -24,10 +24,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self {
-            learning_rate: 0.01,
-            class_weights: Vec::new(),
-        }
+        Self { learning_rate: 0.01, class_weights: Vec::new() }
     }
 }
 
@@ -101,11 +98,7 @@ impl PolicyNet {
 
         let logits = self.forward(images.leaky_traced(), lidar.leaky_traced())?;
         let values = logits.retaped::<NoneTape>().as_vec();
-        let correct = values
-            .chunks_exact(actions)
-            .zip(labels)
-            .filter(|(row, label)| argmax(row) == **label)
-            .count();
+        let correct = values.chunks_exact(actions).zip(labels).filter(|(row, label)| argmax(row) == **label).count();
         // One-hot targets, scaled by the class weights (normalised over the batch): the
         // cross-entropy is linear in the targets.
         let weight = |label: usize| weights.get(label).copied().unwrap_or(1.0);
@@ -114,9 +107,7 @@ impl PolicyNet {
         for (row, &label) in one_hot.chunks_exact_mut(actions).zip(labels) {
             row[label] = weight(label) * scale;
         }
-        let targets = self
-            .device()
-            .try_tensor_from_vec(one_hot, (samples, actions))?;
+        let targets = self.device().try_tensor_from_vec(one_hot, (samples, actions))?;
         let loss = cross_entropy_with_logits_loss(logits, targets);
         let loss_value = loss.retaped::<NoneTape>().as_vec()[0];
         if !loss_value.is_finite() {
@@ -130,11 +121,7 @@ impl PolicyNet {
         for p in self.params_mut() {
             p.sgd_update(lr);
         }
-        Ok(StepStats {
-            loss: loss_value,
-            correct,
-            samples,
-        })
+        Ok(StepStats { loss: loss_value, correct, samples })
     }
 }
 
@@ -171,11 +158,7 @@ mod tests {
             for _y in 0..6 {
                 for x in 0..6 {
                     let bright = x / 2 == c;
-                    images.push(if bright {
-                        200 + rng.random_range(0..50u8)
-                    } else {
-                        rng.random_range(0..50u8)
-                    });
+                    images.push(if bright { 200 + rng.random_range(0..50u8) } else { rng.random_range(0..50u8) });
                 }
             }
             for ray in 0..3 {
@@ -195,16 +178,8 @@ mod tests {
         let mut last_correct = 0;
         for _ in 0..40 {
             let (images, lidar, labels) = toy_batch(8, &mut rng);
-            let stats = net
-                .train_step(
-                    &InputBatch {
-                        images: ImageData::U8(&images),
-                        lidar: &lidar,
-                    },
-                    &labels,
-                    &cfg,
-                )
-                .unwrap();
+            let stats =
+                net.train_step(&InputBatch { images: ImageData::U8(&images), lidar: &lidar }, &labels, &cfg).unwrap();
             assert_eq!(stats.samples, 8);
             losses.push(stats.loss);
             last_correct = stats.correct;
@@ -223,38 +198,16 @@ mod tests {
         let mut net = PolicyNet::init(&tiny(), 1).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let (images, lidar, labels) = toy_batch(4, &mut rng);
-        let batch = InputBatch {
-            images: ImageData::U8(&images),
-            lidar: &lidar,
-        };
+        let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
         let probs = net.predict(&batch).unwrap();
         let lr = 0.5;
-        let stats = net
-            .train_step(&batch, &labels, &TrainConfig { learning_rate: lr, ..Default::default() })
-            .unwrap();
-        let want_loss: f32 = labels
-            .iter()
-            .enumerate()
-            .map(|(i, &l)| -probs.row(i)[l].ln())
-            .sum::<f32>()
-            / 4.0;
-        assert!(
-            (stats.loss - want_loss).abs() < 1e-5,
-            "{} vs {want_loss}",
-            stats.loss
-        );
+        let stats = net.train_step(&batch, &labels, &TrainConfig { learning_rate: lr, ..Default::default() }).unwrap();
+        let want_loss: f32 = labels.iter().enumerate().map(|(i, &l)| -probs.row(i)[l].ln()).sum::<f32>() / 4.0;
+        assert!((stats.loss - want_loss).abs() < 1e-5, "{} vs {want_loss}", stats.loss);
         let bias = net.params().find(|p| p.name() == "head.1.bias").unwrap();
         for a in 0..3 {
-            let g: f32 = (0..4)
-                .map(|i| probs.row(i)[a] - f32::from(labels[i] == a))
-                .sum::<f32>()
-                / 4.0;
-            assert!(
-                (bias.values()[a] - (-lr * g)).abs() < 1e-5,
-                "bias[{a}] {} vs {}",
-                bias.values()[a],
-                -lr * g
-            );
+            let g: f32 = (0..4).map(|i| probs.row(i)[a] - f32::from(labels[i] == a)).sum::<f32>() / 4.0;
+            assert!((bias.values()[a] - (-lr * g)).abs() < 1e-5, "bias[{a}] {} vs {}", bias.values()[a], -lr * g);
         }
     }
 
@@ -265,14 +218,7 @@ mod tests {
         let images = vec![0u8; 36];
         let lidar = [f32::NAN, 0.0, 0.0];
         let err = net
-            .train_step(
-                &InputBatch {
-                    images: ImageData::U8(&images),
-                    lidar: &lidar,
-                },
-                &[0],
-                &TrainConfig::default(),
-            )
+            .train_step(&InputBatch { images: ImageData::U8(&images), lidar: &lidar }, &[0], &TrainConfig::default())
             .unwrap_err();
         assert!(matches!(err, PolicyError::NonFiniteLoss { .. }), "{err}");
         let after: Vec<Vec<f32>> = net.params().map(|p| p.values().to_vec()).collect();
@@ -284,30 +230,12 @@ mod tests {
         let mut net = PolicyNet::init(&tiny(), 3).unwrap();
         let images = vec![0u8; 72];
         let lidar = [0.5f32; 6];
-        let batch = InputBatch {
-            images: ImageData::U8(&images),
-            lidar: &lidar,
-        };
+        let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
         let cfg = TrainConfig::default();
-        assert!(matches!(
-            net.train_step(&batch, &[0], &cfg),
-            Err(PolicyError::Input { what: "labels", .. })
-        ));
-        assert!(matches!(
-            net.train_step(&batch, &[0, 3], &cfg),
-            Err(PolicyError::Input { what: "labels", .. })
-        ));
-        let nan = TrainConfig {
-            learning_rate: f32::NAN,
-            ..Default::default()
-        };
-        assert!(matches!(
-            net.train_step(&batch, &[0, 1], &nan),
-            Err(PolicyError::Input {
-                what: "learning rate",
-                ..
-            })
-        ));
+        assert!(matches!(net.train_step(&batch, &[0], &cfg), Err(PolicyError::Input { what: "labels", .. })));
+        assert!(matches!(net.train_step(&batch, &[0, 3], &cfg), Err(PolicyError::Input { what: "labels", .. })));
+        let nan = TrainConfig { learning_rate: f32::NAN, ..Default::default() };
+        assert!(matches!(net.train_step(&batch, &[0, 1], &nan), Err(PolicyError::Input { what: "learning rate", .. })));
     }
 
     #[test]
@@ -355,22 +283,15 @@ mod tests {
             ..ModelConfig::paper()
         };
         let run = |threads: usize| -> Vec<Vec<f32>> {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut net = PolicyNet::init(&config, 9).unwrap();
                 let mut rng = ChaCha8Rng::seed_from_u64(10);
                 for _ in 0..2 {
                     let images: Vec<u8> = (0..3 * 32 * 32 * 3).map(|_| rng.random()).collect();
                     let lidar: Vec<f32> = (0..3 * 20).map(|_| rng.random()).collect();
-                    let batch = InputBatch {
-                        images: ImageData::U8(&images),
-                        lidar: &lidar,
-                    };
-                    net.train_step(&batch, &[0, 1, 2], &TrainConfig::default())
-                        .unwrap();
+                    let batch = InputBatch { images: ImageData::U8(&images), lidar: &lidar };
+                    net.train_step(&batch, &[0, 1, 2], &TrainConfig::default()).unwrap();
                 }
                 net.params().map(|p| p.values().to_vec()).collect()
             })

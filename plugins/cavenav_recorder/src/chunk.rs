@@ -87,9 +87,7 @@ pub(crate) fn decode(
         .map_err(|e| DatasetError::chunk(path, format!("truncated or corrupt ({e})")))?;
     let t = usize::try_from(record.length).map_err(|_| DatasetError::chunk(path, "length too large"))?;
     let tensor = |name: &str, dtype: StDtype, frame_shape: &[usize]| -> Result<TensorView<'_>, DatasetError> {
-        let view = chunk
-            .tensor(name)
-            .map_err(|_| DatasetError::chunk(path, format!("no `{name}` tensor")))?;
+        let view = chunk.tensor(name).map_err(|_| DatasetError::chunk(path, format!("no `{name}` tensor")))?;
         let shape: Vec<usize> = std::iter::once(t).chain(frame_shape.iter().copied()).collect();
         if view.dtype() != dtype || view.shape() != shape.as_slice() {
             return Err(DatasetError::chunk(
@@ -140,10 +138,7 @@ pub(crate) fn decode(
     }
     let episodes = i64s(EPISODE_INDEX)?;
     if episodes.iter().any(|&e| u64::try_from(e).ok() != Some(record.episode_index)) {
-        return Err(DatasetError::chunk(
-            path,
-            format!("`episode_index` is not {} throughout", record.episode_index),
-        ));
+        return Err(DatasetError::chunk(path, format!("`episode_index` is not {} throughout", record.episode_index)));
     }
     let specs: Vec<FeatureSpec> = info.observations.clone();
     EpisodeFrames::from_columns(specs, columns, actions, expert_actions, frame_index)

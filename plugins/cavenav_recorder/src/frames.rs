@@ -113,8 +113,7 @@ impl EpisodeFrames {
                 )));
             }
         }
-        let lengths_agree = frame_index.len() == frames
-            && expert_actions.as_ref().is_none_or(|e| e.len() == frames);
+        let lengths_agree = frame_index.len() == frames && expert_actions.as_ref().is_none_or(|e| e.len() == frames);
         if !lengths_agree {
             return Err(DatasetError::Invalid(format!(
                 "{frames} actions, {} frame indices, {:?} expert labels",
@@ -252,9 +251,7 @@ impl EpisodeFrames {
     /// Checks that these frames are what `info` describes.
     pub fn check_against(&self, info: &DatasetInfo) -> Result<(), DatasetError> {
         if self.specs != info.observations {
-            return Err(DatasetError::Invalid(
-                "the frames' observations are not the dataset's".into(),
-            ));
+            return Err(DatasetError::Invalid("the frames' observations are not the dataset's".into()));
         }
         if self.expert_actions.is_some() != info.has_expert_labels() {
             return Err(DatasetError::Invalid("the frames' labels are not the dataset's".into()));
@@ -279,9 +276,7 @@ mod tests {
         let image = vec![9u8; 64 * 64 * 3];
         for t in 0..3 {
             let lidar = vec![t as f32; 20];
-            frames
-                .push_frame(&[FeatureValue::U8(&image), FeatureValue::F32(&lidar)], Action::Left, None, t)
-                .unwrap();
+            frames.push_frame(&[FeatureValue::U8(&image), FeatureValue::F32(&lidar)], Action::Left, None, t).unwrap();
         }
         assert_eq!(frames.len(), 3);
         assert_eq!(frames.f32_frame("lidar", 2).unwrap(), [2.0; 20]);
@@ -302,7 +297,9 @@ mod tests {
         let lidar = vec![1.0f32; 20];
         let short = vec![1.0f32; 19];
         let ok = [FeatureValue::U8(&image), FeatureValue::F32(&lidar)];
-        assert!(frames.push_frame(&[FeatureValue::U8(&image), FeatureValue::F32(&short)], Action::Forward, Some(Action::Left), 0).is_err());
+        assert!(frames
+            .push_frame(&[FeatureValue::U8(&image), FeatureValue::F32(&short)], Action::Forward, Some(Action::Left), 0)
+            .is_err());
         assert!(frames.push_frame(&ok, Action::Forward, None, 0).unwrap_err().to_string().contains("ExpertLabel"));
         assert!(frames.push_frame(&ok[..1], Action::Forward, Some(Action::Left), 0).is_err());
         assert!(frames.is_empty() && frames.columns().iter().all(|c| c.elements() == 0));

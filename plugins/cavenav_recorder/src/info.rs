@@ -166,9 +166,8 @@ impl DatasetInfo {
     /// The first difference between `self` (what a writer wants) and `existing` (what the
     /// dataset on disk has), worded for a person; `None` when they agree.
     pub fn mismatch(&self, existing: &DatasetInfo) -> Option<String> {
-        let differ = |what: &str, here: String, there: String| {
-            Some(format!("{what} is {here} here but {there} in the dataset"))
-        };
+        let differ =
+            |what: &str, here: String, there: String| Some(format!("{what} is {here} here but {there} in the dataset"));
         if self.preset != existing.preset {
             return differ("the preset", format!("{:?}", self.preset), format!("{:?}", existing.preset));
         }
@@ -202,11 +201,19 @@ impl DatasetInfo {
             return differ("the label list", format!("{:?}", self.labels), format!("{:?}", existing.labels));
         }
         if self.action_names != existing.action_names {
-            return differ("the action names", format!("{:?}", self.action_names), format!("{:?}", existing.action_names));
+            return differ(
+                "the action names",
+                format!("{:?}", self.action_names),
+                format!("{:?}", existing.action_names),
+            );
         }
         let keys = |m: &BTreeMap<String, serde_json::Value>| m.keys().cloned().collect::<Vec<_>>();
         if keys(&self.sensors) != keys(&existing.sensors) {
-            return differ("the sensor list", format!("{:?}", keys(&self.sensors)), format!("{:?}", keys(&existing.sensors)));
+            return differ(
+                "the sensor list",
+                format!("{:?}", keys(&self.sensors)),
+                format!("{:?}", keys(&existing.sensors)),
+            );
         }
         for (name, mine) in &self.sensors {
             let theirs = &existing.sensors[name];

@@ -19,7 +19,8 @@ pub use info::{
 };
 pub use reader::{Dataset, Sample, Samples};
 pub use recorder::{
-    hand_over_ended_episodes, record_observations, Recorder, RecorderPlugin, RecorderSummary, RecorderSystems, Recording,
+    hand_over_ended_episodes, record_observations, Recorder, RecorderPlugin, RecorderSummary, RecorderSystems,
+    Recording,
 };
 pub use writer::{DatasetWriter, EpisodeMeta};
 

@@ -248,7 +248,8 @@ mod tests {
         let info = small_info();
         let dir = three_episodes(&info);
         // Swap two chunks: each is a valid file, but not the episode the index describes.
-        let (a, b) = (dir.path().join("data/chunk-000000.safetensors"), dir.path().join("data/chunk-000001.safetensors"));
+        let (a, b) =
+            (dir.path().join("data/chunk-000000.safetensors"), dir.path().join("data/chunk-000001.safetensors"));
         let (bytes_a, bytes_b) = (fs::read(&a).unwrap(), fs::read(&b).unwrap());
         fs::write(&a, bytes_b).unwrap();
         fs::write(&b, bytes_a).unwrap();

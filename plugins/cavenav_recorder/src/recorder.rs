@@ -9,8 +9,8 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemState;
 use cavenav_core::{
-    Action, Agent, Driver, Environment, Episode, EpisodeEnded, EpisodeStatus, ExpertLabel, FeatureValue,
-    InEnv, ObservationFeatures, SimTick, TickSystems,
+    Action, Agent, Driver, Environment, Episode, EpisodeEnded, EpisodeStatus, ExpertLabel, FeatureValue, InEnv,
+    ObservationFeatures, SimTick, TickSystems,
 };
 use cavenav_world::{EpisodePlan, EpisodesSystems};
 
@@ -336,11 +336,7 @@ impl Recorder {
     fn drop_episode(&mut self, buffer: &AgentBuffer, why: &str) {
         self.dropped += 1;
         let detail = buffer.broken.as_deref().unwrap_or("");
-        tracing::warn!(
-            "episode {} (seed {}) is not recorded: {why} {detail}",
-            buffer.plan_index,
-            buffer.seed
-        );
+        tracing::warn!("episode {} (seed {}) is not recorded: {why} {detail}", buffer.plan_index, buffer.seed);
     }
 }
 
@@ -355,14 +351,8 @@ impl Drop for Recorder {
 }
 
 /// What the recorder reads from an agent besides its observation features.
-type AgentItem = (
-    Entity,
-    &'static InEnv,
-    &'static Action,
-    &'static Driver,
-    Option<&'static ExpertLabel>,
-    Has<Recording>,
-);
+type AgentItem =
+    (Entity, &'static InEnv, &'static Action, &'static Driver, Option<&'static ExpertLabel>, Has<Recording>);
 
 /// See [`RecorderPlugin`]. Exclusive: observation extractors read whole agent entities.
 pub fn record_observations(world: &mut World, agents: &mut SystemState<Query<AgentItem, With<Agent>>>) {

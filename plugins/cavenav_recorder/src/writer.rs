@@ -94,9 +94,9 @@ impl DatasetWriter {
                     message: "missing, but the episode index has entries".into(),
                 });
             }
-            None => write_atomically(&info_path, |temp| {
-                fs::write(temp, info.to_json()).map_err(DatasetError::io(temp))
-            })?,
+            None => {
+                write_atomically(&info_path, |temp| fs::write(temp, info.to_json()).map_err(DatasetError::io(temp)))?
+            }
         }
 
         let complete = text.rfind('\n').map_or(0, |i| i + 1);
@@ -106,13 +106,7 @@ impl DatasetWriter {
             index.sync_all().map_err(DatasetError::io(&index_path))?;
         }
         let records = parse_index(&text[..complete], &index_path)?;
-        Ok(Self {
-            dir,
-            info: info.clone(),
-            index,
-            next_episode: records.len() as u64,
-            poisoned: false,
-        })
+        Ok(Self { dir, info: info.clone(), index, next_episode: records.len() as u64, poisoned: false })
     }
 
     /// The dataset directory.
@@ -187,7 +181,11 @@ pub(crate) fn parse_index(text: &str, path: &Path) -> Result<Vec<EpisodeRecord>,
             return Err(bad(format!("episode_index {} where {i} was expected", record.episode_index)));
         }
         if record.chunk != chunk_name(record.episode_index) {
-            return Err(bad(format!("chunk {:?} where {:?} was expected", record.chunk, chunk_name(record.episode_index))));
+            return Err(bad(format!(
+                "chunk {:?} where {:?} was expected",
+                record.chunk,
+                chunk_name(record.episode_index)
+            )));
         }
         if record.length == 0 {
             return Err(bad("an episode of length 0".into()));
@@ -199,10 +197,7 @@ pub(crate) fn parse_index(text: &str, path: &Path) -> Result<Vec<EpisodeRecord>,
 
 /// Creates `path` so that it is either absent, its old contents or complete: `write` makes a
 /// temporary file in the same directory, which is synced, renamed, and the directory synced.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), DatasetError>,
-) -> Result<(), DatasetError> {
+fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), DatasetError>) -> Result<(), DatasetError> {
     let parent = path.parent().unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let temp = parent.join(format!("{TEMP_PREFIX}{name}"));

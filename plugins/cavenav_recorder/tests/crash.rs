@@ -28,7 +28,8 @@ fn episode(key: u64) -> (EpisodeMeta, EpisodeFrames) {
         let values = [FeatureValue::U8(&image), FeatureValue::F32(&lidar)];
         frames.push_frame(&values, Action::ALL[t as usize % 3], None, i64::from(t)).unwrap();
     }
-    let meta = EpisodeMeta { plan_index: key, seed: key, outcome: Outcome::Timeout, driver: "expert".into(), suite: None };
+    let meta =
+        EpisodeMeta { plan_index: key, seed: key, outcome: Outcome::Timeout, driver: "expert".into(), suite: None };
     (meta, frames)
 }
 

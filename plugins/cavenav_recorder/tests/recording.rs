@@ -37,7 +37,11 @@ fn preset() -> Preset {
 fn info(expert_labels: bool) -> DatasetInfo {
     let preset = preset();
     let info = DatasetInfo::from_features(&preset, &ObservationFeatures::builtin(&preset));
-    if expert_labels { info.with_expert_labels() } else { info }
+    if expert_labels {
+        info.with_expert_labels()
+    } else {
+        info
+    }
 }
 
 /// Frames of the episode with this seed: the tick of its crash, plus one.
@@ -290,11 +294,8 @@ fn only_marked_agents_are_recorded() {
     let mut app = test_app(&run, writer);
     // Mark the agent of the environment in slot 0 only.
     let world = app.world_mut();
-    let envs: Vec<(Entity, u32)> = world
-        .query::<(Entity, &cavenav_core::Environment)>()
-        .iter(world)
-        .map(|(e, env)| (e, env.slot))
-        .collect();
+    let envs: Vec<(Entity, u32)> =
+        world.query::<(Entity, &cavenav_core::Environment)>().iter(world).map(|(e, env)| (e, env.slot)).collect();
     let slot0 = envs.iter().find(|(_, slot)| *slot == 0).unwrap().0;
     let agent = world
         .query_filtered::<(Entity, &InEnv), With<Agent>>()

@@ -26,10 +26,7 @@ pub fn load_preset(name_or_path: &str) -> Result<Preset> {
     let path = Path::new(name_or_path);
     if !path.exists() {
         let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
-        bail!(
-            "no preset `{name_or_path}`: give a built-in name ({}) or the path of a TOML file",
-            names.join(", ")
-        );
+        bail!("no preset `{name_or_path}`: give a built-in name ({}) or the path of a TOML file", names.join(", "));
     }
     Preset::load(path).with_context(|| format!("loading preset {}", path.display()))
 }

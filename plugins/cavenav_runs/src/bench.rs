@@ -9,8 +9,8 @@ use cavenav_core::Progress;
 
 use crate::error::ensure;
 use crate::eval::DriverChoice;
-use crate::sim::{EvalRun, PHASES, RunSpec, TickProfile, add_tick_profiler};
-use crate::{Result, SensorChoice, assets, sensors, suites};
+use crate::sim::{add_tick_profiler, EvalRun, RunSpec, TickProfile, PHASES};
+use crate::{assets, sensors, suites, Result, SensorChoice};
 
 /// What to measure.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -80,8 +80,12 @@ impl BenchReport {
     /// The figures as a Markdown table.
     pub fn table(&self) -> String {
         let mut out = String::new();
-        out.push_str("| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |\n");
-        out.push_str("|-----:|------:|--------------:|--------:|------:|-------:|--------:|------:|------:|--------:|\n");
+        out.push_str(
+            "| envs | ticks | agent-steps/s | us/tick | sense | decide | physics | judge | reset | mem/env |\n",
+        );
+        out.push_str(
+            "|-----:|------:|--------------:|--------:|------:|-------:|--------:|------:|------:|--------:|\n",
+        );
         for r in &self.runs {
             let pct = |k: &str| 100.0 * r.phases[k];
             let _ = writeln!(

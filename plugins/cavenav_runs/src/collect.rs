@@ -20,8 +20,8 @@ use cavenav_recorder::{DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, Rec
 
 use crate::error::{bail, ensure};
 use crate::eval::{DriverChoice, Policy, Reflexes};
-use crate::sim::{EvalRun, RunSpec, suite_preset};
-use crate::{Context, Result, SensorChoice, assets, sensors, suites};
+use crate::sim::{suite_preset, EvalRun, RunSpec};
+use crate::{assets, sensors, suites, Context, Result, SensorChoice};
 
 /// The master seed `collect` uses unless told otherwise; evaluations use 0.
 pub const DEFAULT_COLLECT_SEED: u64 = 1000;
@@ -150,7 +150,11 @@ pub fn collect_with(spec: &CollectSpec, progress: &dyn Progress, extend: &dyn Fn
     run_collection(spec, progress, Some(extend))
 }
 
-fn run_collection(spec: &CollectSpec, progress: &dyn Progress, extend: Option<&dyn Fn(&mut App)>) -> Result<CollectReport> {
+fn run_collection(
+    spec: &CollectSpec,
+    progress: &dyn Progress,
+    extend: Option<&dyn Fn(&mut App)>,
+) -> Result<CollectReport> {
     ensure!(spec.episodes >= 1, "episodes must be at least 1");
     ensure!(spec.envs >= 1, "envs must be at least 1");
     if spec.seed == 0 {
@@ -162,7 +166,8 @@ fn run_collection(spec: &CollectSpec, progress: &dyn Progress, extend: Option<&d
     sensors::check(sensors::resolve(spec.sensors, &preset), progress)?;
     let suites = suites::resolve_suites(&spec.suites, &preset)?;
     check_noise(spec.noise)?;
-    let policy = crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, extend, progress)?;
+    let policy =
+        crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, extend, progress)?;
     let mut collected = Vec::new();
     for suite in suites {
         collected.push(collect_suite(spec, &preset, policy.as_ref(), suite, extend, progress)?);
@@ -256,15 +261,12 @@ fn collect_suite(
         progress.update(run.finished() as u64, status.as_deref());
     }
     progress.finish();
-    let summary: RecorderSummary = recorder(&mut run)
-        .finish()
-        .with_context(|| format!("finishing dataset {}", spec.out.display()))?;
+    let summary: RecorderSummary =
+        recorder(&mut run).finish().with_context(|| format!("finishing dataset {}", spec.out.display()))?;
     let outcomes = Outcomes::count(&run.into_results());
     if summary.episodes_dropped > 0 {
-        progress.warn(&format!(
-            "suite {name}: {} episodes were not recorded (see the log, -v)",
-            summary.episodes_dropped
-        ));
+        progress
+            .warn(&format!("suite {name}: {} episodes were not recorded (see the log, -v)", summary.episodes_dropped));
     }
     Ok(SuiteCollected { name, episodes: summary.episodes_written, frames: summary.frames_written, outcomes })
 }
@@ -285,9 +287,7 @@ fn warn_about_repeats(spec: &CollectSpec, suite: &cavenav_world::Suite, progress
     if recorded.is_empty() {
         return;
     }
-    let repeats = (0..spec.episodes)
-        .filter(|&i| recorded.contains(&suite.episode_seed(spec.seed, i)))
-        .count();
+    let repeats = (0..spec.episodes).filter(|&i| recorded.contains(&suite.episode_seed(spec.seed, i))).count();
     if repeats > 0 {
         progress.warn(&format!(
             "{} already holds {repeats} of these {} {} episodes of suite {} (seed {}); give another seed for new ones",

@@ -17,20 +17,16 @@ const PATH: Rgb<u8> = Rgb([40, 170, 80]);
 /// The camera image scaled up `scale` times, nearest neighbour.
 pub fn camera_image(camera: &Camera, scale: u32) -> RgbImage {
     let scale = scale.max(1);
-    RgbImage::from_fn(camera.width * scale, camera.height * scale, |x, y| {
-        Rgb(camera.pixel(x / scale, y / scale))
-    })
+    RgbImage::from_fn(camera.width * scale, camera.height * scale, |x, y| Rgb(camera.pixel(x / scale, y / scale)))
 }
 
 /// The map drawn at `px` pixels per cell.
 pub fn map_image(map: &CaveMap, px: u32) -> RgbImage {
     let px = px.max(1);
-    RgbImage::from_fn(map.width() * px, map.height() * px, |x, y| {
-        match map.get((x / px) as i32, (y / px) as i32) {
-            Cell::Free => FLOOR,
-            Cell::Wall => WALL,
-            Cell::Goal => GOAL,
-        }
+    RgbImage::from_fn(map.width() * px, map.height() * px, |x, y| match map.get((x / px) as i32, (y / px) as i32) {
+        Cell::Free => FLOOR,
+        Cell::Wall => WALL,
+        Cell::Goal => GOAL,
     })
 }
 

@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 use crate::error::{bail, ensure, io};
-use crate::report::{EvalReport, PolicyInfo, REPORT_SCHEMA, Shard, SuiteReport};
+use crate::report::{EvalReport, PolicyInfo, Shard, SuiteReport, REPORT_SCHEMA};
 use crate::sim::{EvalRun, RunSpec};
-use crate::{Context, Result, SensorChoice, assets, sensors, suites};
+use crate::{assets, sensors, suites, Context, Result, SensorChoice};
 
 /// The suites an evaluation runs unless told otherwise: the paper's three maps, its Monte
 /// Carlo on fresh winding maps, and caves.
@@ -203,13 +203,9 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
 /// What the report records of the network: file name, content hash, nudge and guard.
 fn policy_info(path: &Path, reflexes: Reflexes) -> Result<PolicyInfo> {
     let bytes = std::fs::read(path).map_err(io(format!("cannot read model {}", path.display())))?;
-    let hash = bytes
-        .iter()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
     Ok(PolicyInfo {
-        checkpoint: path
-            .file_name()
-            .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),
+        checkpoint: path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),
         checkpoint_fnv1a64: format!("{hash:016x}"),
         nudge_oscillation: reflexes.nudge_oscillation,
         contact_guard: reflexes.contact_guard,

@@ -31,11 +31,11 @@ use cavenav_core::{EpisodeEnded, Outcome, Progress};
 use cavenav_train::{FrameCache, LrSchedule};
 
 use crate::background::Background;
-use crate::collect::{CollectSpec, DEFAULT_COLLECT_SEED, check_noise};
-use crate::error::{Error, ensure, io};
-use crate::eval::{DriverChoice, EvalSpec, Reflexes, evaluate};
-use crate::report::{EvalReport, SuiteReport, comparison_markdown, write_atomic};
-use crate::train::{TrainSpec, check_lr, train_cached};
+use crate::collect::{check_noise, CollectSpec, DEFAULT_COLLECT_SEED};
+use crate::error::{ensure, io, Error};
+use crate::eval::{evaluate, DriverChoice, EvalSpec, Reflexes};
+use crate::report::{comparison_markdown, write_atomic, EvalReport, SuiteReport};
+use crate::train::{check_lr, train_cached, TrainSpec};
 use crate::{Context, Result};
 
 /// Master seed of the validation episodes that pick the DAgger round (neither training nor
@@ -62,9 +62,8 @@ impl FromStr for Counts {
     fn from_str(list: &str) -> Result<Self> {
         let mut out: Vec<(String, u64)> = Vec::new();
         for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let (suite, count) = item
-                .split_once('=')
-                .with_context(|| format!("`{item}` is not SUITE=EPISODES (e.g. random=100)"))?;
+            let (suite, count) =
+                item.split_once('=').with_context(|| format!("`{item}` is not SUITE=EPISODES (e.g. random=100)"))?;
             let count: u64 = count
                 .trim()
                 .parse()
@@ -284,7 +283,8 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
 
     header(format!("expert demonstrations ({}), noise {}", spec.demos, spec.noise), &mut background)?;
     for (suite, episodes) in &spec.demos.0 {
-        let collect = collect_spec(spec, suite, *episodes, DriverChoice::Expert, None, DEFAULT_COLLECT_SEED, &layout.demos);
+        let collect =
+            collect_spec(spec, suite, *episodes, DriverChoice::Expert, None, DEFAULT_COLLECT_SEED, &layout.demos);
         crate::collect(&collect, progress)?;
     }
 
@@ -361,8 +361,11 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
         None | Some(0) => layout.bc.clone(),
         Some(round) => layout.round(round),
     };
-    std::fs::copy(&chosen, &layout.dagger)
-        .map_err(io(format!("cannot copy {} to {}", chosen.display(), layout.dagger.display())))?;
+    std::fs::copy(&chosen, &layout.dagger).map_err(io(format!(
+        "cannot copy {} to {}",
+        chosen.display(),
+        layout.dagger.display()
+    )))?;
 
     header(
         format!(
@@ -543,7 +546,8 @@ fn write_reports(report: &PipelineReport) -> Result<()> {
     text.push('\n');
     write_atomic(&args.out.join("report.json"), text.as_bytes())?;
 
-    let mut md = String::from("# cavenav pipeline: the paper's Table 2, with the expert, the oracle, BC and DAgger\n\n");
+    let mut md =
+        String::from("# cavenav pipeline: the paper's Table 2, with the expert, the oracle, BC and DAgger\n\n");
     let schedule = match args.lr_schedule {
         LrSchedule::Constant => String::new(),
         other => format!(", {} schedule", other.name()),
@@ -553,7 +557,9 @@ fn write_reports(report: &PipelineReport) -> Result<()> {
         (false, false) => "",
         (true, false) => " The policies drive with the oscillation nudge, in DAgger's rollouts too.",
         (false, true) => " The policies drive with the contact guard, in DAgger's rollouts too.",
-        (true, true) => " The policies drive with the oscillation nudge and the contact guard, in DAgger's rollouts too.",
+        (true, true) => {
+            " The policies drive with the oscillation nudge and the contact guard, in DAgger's rollouts too."
+        }
     };
     md.push_str(&format!(
         "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
@@ -600,7 +606,9 @@ fn paired_steps(a: &SuiteReport, b: &SuiteReport) -> Option<(f64, f64, usize)> {
         .results
         .iter()
         .filter(|r| goal(r))
-        .filter_map(|ra| b.results.iter().find(|rb| rb.episode == ra.episode && goal(rb)).map(|rb| (ra.steps, rb.steps)))
+        .filter_map(|ra| {
+            b.results.iter().find(|rb| rb.episode == ra.episode && goal(rb)).map(|rb| (ra.steps, rb.steps))
+        })
         .collect();
     if pairs.is_empty() {
         return None;
@@ -641,7 +649,9 @@ fn comparison_with_teachers<'a>(reports: &'a [NamedReport]) -> String {
             }
         };
         let ratio = |num: Option<&SuiteReport>, den: Option<&SuiteReport>| match (num, den) {
-            (Some(n), Some(d)) if d.summary.success_rate > 0.0 => format!("{:.3}", n.summary.success_rate / d.summary.success_rate),
+            (Some(n), Some(d)) if d.summary.success_rate > 0.0 => {
+                format!("{:.3}", n.summary.success_rate / d.summary.success_rate)
+            }
             _ => "-".into(),
         };
         let dagger = suite(find("dagger"));
@@ -713,7 +723,8 @@ mod tests {
 
     #[test]
     fn the_round_table_names_the_kept_round_and_never_prints_nan() {
-        let scored = Selection { episodes: 100, seed: VALIDATION_SEED, rounds: vec![(0, 0.9), (1, 0.95), (2, 0.95), (3, 0.9)] };
+        let scored =
+            Selection { episodes: 100, seed: VALIDATION_SEED, rounds: vec![(0, 0.9), (1, 0.95), (2, 0.95), (3, 0.9)] };
         assert_eq!(scored.chosen(), Some(2), "the later of two equal rounds");
         assert!(scored.markdown().contains("| 2 (kept) | 95.0% |"), "{}", scored.markdown());
         let unscored = Selection { episodes: 0, seed: VALIDATION_SEED, rounds: vec![(3, f64::NAN)] };

@@ -41,12 +41,8 @@ pub fn success_svg(report: &EvalReport) -> Result<String, PlotError> {
         let width = (160 + 130 * n).max(480);
         let root = SVGBackend::with_string(&mut svg, (width, 480)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| fail(&e))?;
-        let caption = format!(
-            "success rate: {} (preset {}, seed {})",
-            report.driver_label(),
-            report.preset,
-            report.seed
-        );
+        let caption =
+            format!("success rate: {} (preset {}, seed {})", report.driver_label(), report.preset, report.seed);
         let mut chart = ChartBuilder::on(&root)
             .caption(caption, ("sans-serif", 20))
             .margin(16)
@@ -88,9 +84,7 @@ pub fn success_svg(report: &EvalReport) -> Result<String, PlotError> {
             chart
                 .draw_series([PathElement::new(vec![(x.clone(), lo), (x.clone(), hi)], whisker)])
                 .map_err(|e| fail(&e))?;
-            let cap = |y: f64| {
-                EmptyElement::at((x.clone(), y)) + PathElement::new(vec![(-10, 0), (10, 0)], whisker)
-            };
+            let cap = |y: f64| EmptyElement::at((x.clone(), y)) + PathElement::new(vec![(-10, 0), (10, 0)], whisker);
             chart.draw_series([cap(lo), cap(hi)]).map_err(|e| fail(&e))?;
             let text = format!("{:.1}% [{:.1}, {:.1}]", 100.0 * s.summary.success_rate, lo, hi);
             let note = EmptyElement::at((x.clone(), hi))
@@ -176,7 +170,7 @@ fn histogram_panel<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::{REPORT_SCHEMA, SuiteReport};
+    use crate::report::{SuiteReport, REPORT_SCHEMA};
     use cavenav_core::{EpisodeEnded, Outcome};
 
     fn report() -> EvalReport {

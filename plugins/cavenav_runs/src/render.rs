@@ -10,7 +10,7 @@ use crate::draw::{agent_top_down, camera_image};
 use crate::error::{ensure, io};
 use crate::eval::{DriverChoice, Reflexes};
 use crate::sim::{EvalRun, RunSpec};
-use crate::{Context, Result, SensorChoice, assets, sensors, suites};
+use crate::{assets, sensors, suites, Context, Result, SensorChoice};
 
 /// One episode to draw: which, who drives, which frames, at what scale, where to.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -83,7 +83,8 @@ pub fn render(spec: &RenderSpec, progress: &dyn Progress) -> Result<RenderReport
     ensure!((1..=64).contains(&spec.scale), "scale must be 1..=64");
     ensure!((1..=64).contains(&spec.cell_px), "cell px must be 1..=64");
     let preset = assets::load_preset(&spec.preset)?;
-    let policy = crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, None, progress)?;
+    let policy =
+        crate::eval::policy_plugin(spec.driver, spec.model.as_deref(), spec.reflexes, &preset, None, progress)?;
     let suite = suites::resolve_suite(&spec.suite, &preset)?;
     let backend = sensors::resolve(spec.sensors, &preset);
     sensors::check(backend, progress)?;
@@ -152,9 +153,7 @@ fn dump_frame(
         Some(frame) => frame,
         None => camera,
     };
-    camera_image(&image, spec.scale)
-        .save(&cam_file)
-        .with_context(|| format!("cannot write {}", cam_file.display()))?;
+    camera_image(&image, spec.scale).save(&cam_file).with_context(|| format!("cannot write {}", cam_file.display()))?;
     let top_file = spec.out.join(format!("topdown_{step:05}.png"));
     // The readings were sensed at `pose`, before the tick moved the agent: overlays read the
     // agent's `Pose`, so it is set back to `pose` while drawing (without change detection:

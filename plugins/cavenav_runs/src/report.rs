@@ -181,8 +181,8 @@ impl EvalReport {
 
     /// Reads a report written by [`EvalReport::write_json`], checking its schema.
     pub fn read_json(path: &Path) -> Result<Self, ReportError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ReportError::Read { path: path.to_path_buf(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ReportError::Read { path: path.to_path_buf(), source })?;
         Self::from_json(&text).map_err(|e| e.at(path))
     }
 
@@ -218,13 +218,7 @@ impl EvalReport {
     pub fn table(&self) -> String {
         let mut out = String::new();
         let shard = self.shard.map_or(String::new(), |s| format!(" | shard {s}"));
-        let _ = writeln!(
-            out,
-            "driver {} | preset {} | seed {}{shard}",
-            self.driver_label(),
-            self.preset,
-            self.seed
-        );
+        let _ = writeln!(out, "driver {} | preset {} | seed {}{shard}", self.driver_label(), self.preset, self.seed);
         let _ = writeln!(
             out,
             "| suite  | episodes | success | 95% CI          | mean steps (success) | goal | crash | timeout | oscillating |"
@@ -261,14 +255,8 @@ impl EvalReport {
         let _ = writeln!(out, "| run | |\n|---|---|");
         let _ = writeln!(out, "| driver | {} |", md_cell(&self.driver));
         if let Some(p) = &self.policy {
-            let _ = writeln!(
-                out,
-                "| checkpoint | `{}` (FNV-1a {}) |",
-                md_cell(&p.checkpoint),
-                p.checkpoint_fnv1a64
-            );
-            let _ =
-                writeln!(out, "| oscillation nudge | {} |", if p.nudge_oscillation { "on" } else { "off" });
+            let _ = writeln!(out, "| checkpoint | `{}` (FNV-1a {}) |", md_cell(&p.checkpoint), p.checkpoint_fnv1a64);
+            let _ = writeln!(out, "| oscillation nudge | {} |", if p.nudge_oscillation { "on" } else { "off" });
             if p.contact_guard {
                 let _ = writeln!(out, "| contact guard | on |");
             }
@@ -329,10 +317,8 @@ impl EvalReport {
                 m.mean_distance,
             );
         }
-        let _ = writeln!(
-            out,
-            "\nOscillating timeouts: timeouts during which the agent was alternating left and right."
-        );
+        let _ =
+            writeln!(out, "\nOscillating timeouts: timeouts during which the agent was alternating left and right.");
         out
     }
 
@@ -464,9 +450,7 @@ pub enum ReportError {
         shard: Shard,
     },
     /// Shards are missing.
-    #[error(
-        "{how_many} of {count} shards missing (shard {missing}): their episodes are in none of the files"
-    )]
+    #[error("{how_many} of {count} shards missing (shard {missing}): their episodes are in none of the files")]
     Missing {
         /// How many shards are missing.
         how_many: u64,
@@ -514,10 +498,7 @@ pub fn merge(inputs: &[(PathBuf, EvalReport)]) -> Result<EvalReport, ReportError
         check_same_run(path, report, first_path, first)?;
         let shard = report.shard.unwrap_or(Shard::WHOLE);
         if Shard::new(shard.index, shard.count).is_err() {
-            return Err(ReportError::NotAReport {
-                path: path.clone(),
-                reason: format!("impossible shard {shard}"),
-            });
+            return Err(ReportError::NotAReport { path: path.clone(), reason: format!("impossible shard {shard}") });
         }
         if shard.count != split.count {
             return Err(ReportError::SplitMismatch {
@@ -555,24 +536,18 @@ pub fn merge(inputs: &[(PathBuf, EvalReport)]) -> Result<EvalReport, ReportError
 }
 
 /// Checks that `report` (from `path`) is of the same run as `first`.
-fn check_same_run(
-    path: &Path,
-    report: &EvalReport,
-    first_path: &Path,
-    first: &EvalReport,
-) -> Result<(), ReportError> {
+fn check_same_run(path: &Path, report: &EvalReport, first_path: &Path, first: &EvalReport) -> Result<(), ReportError> {
     let suites = |r: &EvalReport| {
-        r.suites
-            .iter()
-            .map(|s| format!("{} ({} steps)", s.summary.name, s.max_steps))
-            .collect::<Vec<_>>()
-            .join(", ")
+        r.suites.iter().map(|s| format!("{} ({} steps)", s.summary.name, s.max_steps)).collect::<Vec<_>>().join(", ")
     };
     let policy = |r: &EvalReport| {
         r.policy.as_ref().map_or("none".to_string(), |p| {
             let nudge = if p.nudge_oscillation { "on" } else { "off" };
             let guard = if p.contact_guard { "on" } else { "off" };
-            format!("{} (FNV-1a {}, oscillation nudge {nudge}, contact guard {guard})", p.checkpoint, p.checkpoint_fnv1a64)
+            format!(
+                "{} (FNV-1a {}, oscillation nudge {nudge}, contact guard {guard})",
+                p.checkpoint, p.checkpoint_fnv1a64
+            )
         })
     };
     let fields: [(&'static str, String, String); 6] = [
@@ -613,20 +588,13 @@ fn check_episodes(path: &Path, report: &EvalReport, shard: Shard) -> Result<(), 
             return Err(error(format!("episode {} appears twice", w[0])));
         }
         if let Some(&e) = found.iter().find(|&&e| e >= report.episodes || !shard.contains(e)) {
-            return Err(error(format!(
-                "episode {e} does not belong to shard {shard} of {} episodes",
-                report.episodes
-            )));
+            return Err(error(format!("episode {e} does not belong to shard {shard} of {} episodes", report.episodes)));
         }
         if let Some(e) = expected.iter().find(|e| found.binary_search(e).is_err()) {
             return Err(error(format!("episode {e} of shard {shard} is missing")));
         }
         if suite.summary.episodes != found.len() as u64 {
-            return Err(error(format!(
-                "it says {} episodes but holds {}",
-                suite.summary.episodes,
-                found.len()
-            )));
+            return Err(error(format!("it says {} episodes but holds {}", suite.summary.episodes, found.len())));
         }
     }
     Ok(())
@@ -709,9 +677,7 @@ mod tests {
 
     fn shards(total: u64, count: u64) -> Vec<(PathBuf, EvalReport)> {
         (0..count)
-            .map(|i| {
-                (PathBuf::from(format!("s{i}.json")), report(total, Some(Shard::new(i, count).unwrap()), 0))
-            })
+            .map(|i| (PathBuf::from(format!("s{i}.json")), report(total, Some(Shard::new(i, count).unwrap()), 0)))
             .collect()
     }
 
@@ -741,8 +707,7 @@ mod tests {
         let mut parts = shards(11, 4);
         parts.reverse();
         // Through JSON, as files would go.
-        let parts: Vec<_> =
-            parts.into_iter().map(|(p, r)| (p, EvalReport::from_json(&r.to_json()).unwrap())).collect();
+        let parts: Vec<_> = parts.into_iter().map(|(p, r)| (p, EvalReport::from_json(&r.to_json()).unwrap())).collect();
         let merged = merge(&parts).unwrap();
         assert_eq!(merged.to_json(), whole.to_json());
         assert!(!merged.to_json().contains("shard"));
@@ -796,9 +761,7 @@ mod tests {
     fn non_reports_are_named() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("x.json");
-        for (text, needle) in
-            [("nope", "not JSON"), ("{\"a\": 1}", "schema"), ("{\"schema\": 2}", "missing field")]
-        {
+        for (text, needle) in [("nope", "not JSON"), ("{\"a\": 1}", "schema"), ("{\"schema\": 2}", "missing field")] {
             std::fs::write(&path, text).unwrap();
             let e = EvalReport::read_json(&path).unwrap_err().to_string();
             assert!(e.contains("x.json") && e.contains(needle), "{e}");

@@ -7,9 +7,7 @@ use cavenav_core::{EpisodeEnded, Preset, SimTick, TickSystems};
 
 use crate::{Error, Result};
 use cavenav_judge::EpisodeLog;
-use cavenav_world::{
-    spawn_environments, start_next_episodes, EpisodePlan, Generator, MapSource, Suite,
-};
+use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Generator, MapSource, Suite};
 use std::time::{Duration, Instant};
 
 use bevy_app::{PluginGroup, PluginGroupBuilder};

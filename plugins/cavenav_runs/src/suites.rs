@@ -60,17 +60,12 @@ pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
         let map = cavenav_world::load_map(path)?;
         return checked(fixed(map, name), preset);
     }
-    bail!(
-        "no suite `{name}`: choose from {} or give the path of a map file (.txt or .png)",
-        SUITE_NAMES.join(", ")
-    )
+    bail!("no suite `{name}`: choose from {} or give the path of a map file (.txt or .png)", SUITE_NAMES.join(", "))
 }
 
 /// A fixed map must leave the goal somewhere to go.
 fn checked(suite: Suite, preset: &Preset) -> Result<Suite> {
-    suite
-        .setup(preset, 0, 0)
-        .with_context(|| format!("map of suite `{}` cannot host an episode", suite.name))?;
+    suite.setup(preset, 0, 0).with_context(|| format!("map of suite `{}` cannot host an episode", suite.name))?;
     Ok(suite)
 }
 
@@ -111,7 +106,10 @@ mod tests {
         assert!(moved >= 5, "the start heading follows the goal, not the map");
         // The same seed and index give the same episode; the suite name gives its own seeds.
         let a = approach.setup(&preset, 0, 3).unwrap();
-        assert_eq!((a.map.start, a.goal), { let b = approach.setup(&preset, 0, 3).unwrap(); (b.map.start, b.goal) });
+        assert_eq!((a.map.start, a.goal), {
+            let b = approach.setup(&preset, 0, 3).unwrap();
+            (b.map.start, b.goal)
+        });
         assert_ne!(a.seed, random.setup(&preset, 0, 3).unwrap().seed);
     }
 }

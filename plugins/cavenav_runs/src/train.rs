@@ -21,9 +21,9 @@ use std::time::Instant;
 use cavenav_core::{Action, FeatureSpec, Progress};
 use cavenav_policy::{Checkpoint, ModelConfig, PolicyNet};
 use cavenav_recorder::Dataset;
-use cavenav_train::{EpochMetrics, EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError, train_epoch};
+use cavenav_train::{train_epoch, EpochMetrics, EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError};
 
-use crate::error::{Error, bail, ensure, io};
+use crate::error::{bail, ensure, io, Error};
 use crate::report::write_atomic;
 use crate::{Context, Result};
 
@@ -117,11 +117,7 @@ pub fn train_cached(spec: &TrainSpec, cache: &mut FrameCache, progress: &dyn Pro
     ensure!(spec.epoch_samples != Some(0), "epoch samples must be at least 1");
     check_lr("lr", spec.lr)?;
     check_class_weights(&spec.class_weights)?;
-    ensure!(
-        (0.0..1.0).contains(&spec.val),
-        "val must be in [0, 1) (a share of the episodes), not {}",
-        spec.val
-    );
+    ensure!((0.0..1.0).contains(&spec.val), "val must be in [0, 1) (a share of the episodes), not {}", spec.val);
     let outputs = Outputs::new(&spec.out)?;
     let init = spec
         .init
@@ -193,7 +189,8 @@ pub fn train_cached(spec: &TrainSpec, cache: &mut FrameCache, progress: &dyn Pro
         config.name,
         config.num_params()?,
     ));
-    let mut trainer = Trainer { spec, frames, split: &split, outputs: &outputs, history: Vec::new(), curve: Vec::new() };
+    let mut trainer =
+        Trainer { spec, frames, split: &split, outputs: &outputs, history: Vec::new(), curve: Vec::new() };
     for epoch in 1..=spec.epochs {
         trainer.epoch(&mut net, epoch, progress)?;
     }
@@ -226,9 +223,7 @@ pub(crate) fn check_lr(name: &str, lr: f32) -> Result<()> {
 /// checks them.
 pub(crate) fn check_class_weights(weights: &[f32]) -> Result<()> {
     cavenav_policy::check_class_weights(weights, Action::ALL.len()).map_err(|_| {
-        Error::Invalid(format!(
-            "class weights must be three positive numbers (forward,left,right), not {weights:?}"
-        ))
+        Error::Invalid(format!("class weights must be three positive numbers (forward,left,right), not {weights:?}"))
     })
 }
 
@@ -254,10 +249,17 @@ impl Outputs {
             .into_owned();
         ensure!(!out.is_dir(), "output {} is a directory; give a file name", out.display());
         let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir)
-            .map_err(io(format!("output {}: cannot create directory {}", out.display(), dir.display())))?;
+        std::fs::create_dir_all(dir).map_err(io(format!(
+            "output {}: cannot create directory {}",
+            out.display(),
+            dir.display()
+        )))?;
         let probe = dir.join(format!(".{name}.probe-{}", std::process::id()));
-        std::fs::write(&probe, b"").map_err(io(format!("output {}: cannot write in {}", out.display(), dir.display())))?;
+        std::fs::write(&probe, b"").map_err(io(format!(
+            "output {}: cannot write in {}",
+            out.display(),
+            dir.display()
+        )))?;
         let _ = std::fs::remove_file(&probe);
         Ok(Self {
             checkpoint: out.to_path_buf(),
@@ -444,16 +446,8 @@ fn plot_losses(path: &Path, curve: &[(f64, f64)], history: &[EpochMetrics]) -> R
     use plotters::prelude::*;
     let fail = |e: &dyn std::fmt::Display| Error::Format(format!("drawing the loss curve {}: {e}", path.display()));
     let train: Vec<(f64, f64)> = history.iter().map(|m| (m.epoch as f64, m.train_loss)).collect();
-    let val: Vec<(f64, f64)> = history
-        .iter()
-        .filter_map(|m| Some((m.epoch as f64, m.val_loss?)))
-        .collect();
-    let top = curve
-        .iter()
-        .chain(&train)
-        .chain(&val)
-        .map(|p| p.1)
-        .fold(0.0f64, f64::max);
+    let val: Vec<(f64, f64)> = history.iter().filter_map(|m| Some((m.epoch as f64, m.val_loss?))).collect();
+    let top = curve.iter().chain(&train).chain(&val).map(|p| p.1).fold(0.0f64, f64::max);
     let top = if top.is_finite() && top > 0.0 { top * 1.05 } else { 1.0 };
     let epochs = history.len().max(1) as f64;
     let mut svg = String::new();
@@ -487,9 +481,7 @@ fn plot_losses(path: &Path, curve: &[(f64, f64)], history: &[EpochMetrics]) -> R
                 .map_err(|e| fail(&e))?
                 .label(name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
-            chart
-                .draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))
-                .map_err(|e| fail(&e))?;
+            chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled()))).map_err(|e| fail(&e))?;
         }
         chart
             .configure_series_labels()
@@ -513,16 +505,10 @@ mod tests {
         let toml_path = dir.path().join("tiny.toml");
         std::fs::write(&toml_path, "conv_filters = [2]\nconv_stride = 4\nhead_widths = [4]\n").unwrap();
         let c = load_model_config(toml_path.to_str().unwrap()).unwrap();
-        assert_eq!(
-            (c.name.as_str(), c.conv_filters.as_slice(), c.image_height),
-            ("tiny", &[2][..], 64)
-        );
+        assert_eq!((c.name.as_str(), c.conv_filters.as_slice(), c.image_height), ("tiny", &[2][..], 64));
         let json_path = dir.path().join("net.json");
         std::fs::write(&json_path, r#"{"name": "n", "lidar_widths": [3]}"#).unwrap();
-        assert_eq!(
-            load_model_config(json_path.to_str().unwrap()).unwrap().lidar_widths,
-            [3]
-        );
+        assert_eq!(load_model_config(json_path.to_str().unwrap()).unwrap().lidar_widths, [3]);
         std::fs::write(&json_path, r#"{"wheels": 4}"#).unwrap();
         let err = format!("{:#}", load_model_config(json_path.to_str().unwrap()).unwrap_err());
         assert!(err.contains("wheels") && err.contains("net.json"), "{err}");
@@ -550,9 +536,6 @@ mod tests {
         )
         .unwrap();
         let svg = std::fs::read_to_string(&path).unwrap();
-        assert!(
-            svg.starts_with("<svg") && svg.contains("validation") && svg.contains("epoch"),
-            "{svg}"
-        );
+        assert!(svg.starts_with("<svg") && svg.contains("validation") && svg.contains("epoch"), "{svg}");
     }
 }

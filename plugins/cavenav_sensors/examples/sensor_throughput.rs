@@ -44,7 +44,8 @@ fn poses(map: &CaveMap, n: usize) -> Vec<Pose> {
     let mut i = 0;
     while out.len() < n {
         let p = Vec2::new(unit(1, i) * 80.0, unit(2, i) * 60.0);
-        let clear = (-1..=1).all(|dy| (-1..=1).all(|dx| map.at_point(p + Vec2::new(dx as f32, dy as f32)) == Cell::Free));
+        let clear =
+            (-1..=1).all(|dy| (-1..=1).all(|dx| map.at_point(p + Vec2::new(dx as f32, dy as f32)) == Cell::Free));
         if clear {
             out.push(Pose { position: p, heading_deg: (unit(3, i) * 72.0).floor() * 5.0 - 180.0 });
         }

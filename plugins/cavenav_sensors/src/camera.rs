@@ -225,7 +225,11 @@ mod tests {
         assert_eq!((img.width, img.height, img.pixels.len()), (64, 64, 64 * 64 * 3));
         let want = |r: u32| -> u8 {
             let k = r.min(63 - r) as f64;
-            if k < 28.0 { (100.0 * (1.0 - k / 28.0) + 0.5).floor() as u8 } else { 0 }
+            if k < 28.0 {
+                (100.0 * (1.0 - k / 28.0) + 0.5).floor() as u8
+            } else {
+                0
+            }
         };
         for r in 0..64 {
             for c in 0..64 {
@@ -344,7 +348,12 @@ mod tests {
         let (w, h) = (s.width as usize, s.height as usize);
         let mut px = vec![0u8; w * h * 3];
         for r in 0..h {
-            px[r * w * 3..(r + 1) * w * 3].fill(background_value(r as u32, s.height, s.background_edge, s.background_rows));
+            px[r * w * 3..(r + 1) * w * 3].fill(background_value(
+                r as u32,
+                s.height,
+                s.background_edge,
+                s.background_rows,
+            ));
         }
         let heading = direction_deg(pose.heading_deg);
         for c in 0..w {

@@ -9,13 +9,13 @@ pub mod ray;
 pub use camera::{
     background_value, render_camera, shade, slice_half_height, slice_rows, to_u8, CameraRenderer, MAX_CAMERA_SIDE,
 };
+pub use cavenav_core::SensorReadback;
 pub use error::SensorError;
 pub use lidar::{scan_lidar, LidarScanner, MAX_LIDAR_RAYS};
 pub use plugin::{
-    cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers, SensorSystems,
-    SensorTables, SensorsPlugin,
+    cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers,
+    SensorSystems, SensorTables, SensorsPlugin,
 };
-pub use cavenav_core::SensorReadback;
 pub use ray::{cast_ray, cast_ray_dir, direction_deg, Face, Hit, RayHit};
 
 /// The usual imports for using the sensors.

@@ -31,9 +31,8 @@ impl LidarScanner {
             return Err(SensorError::invalid("lidar.fov_deg", settings.fov_deg, "must be in [0, 360]"));
         }
         positive("lidar.max_range", settings.max_range)?;
-        let offsets = (0..settings.rays)
-            .map(|i| direction_deg(fan_offset_deg(i, settings.rays, settings.fov_deg)))
-            .collect();
+        let offsets =
+            (0..settings.rays).map(|i| direction_deg(fan_offset_deg(i, settings.rays, settings.fov_deg))).collect();
         Ok(Self { settings: settings.clone(), offsets })
     }
 

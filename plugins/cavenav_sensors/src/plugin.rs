@@ -4,8 +4,8 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Camera, CameraSettings, CaveMap, CorePlugin, Episode, EpisodeStatus, InEnv, Lidar,
-    LidarSettings, ObservationFeatures, Pose, Preset, SensorReadback, SimTick, TickSystems,
+    Camera, CameraSettings, CaveMap, CorePlugin, Episode, EpisodeStatus, InEnv, Lidar, LidarSettings,
+    ObservationFeatures, Pose, Preset, SensorReadback, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 
@@ -163,10 +163,7 @@ impl Plugin for SensorsPlugin {
         app.init_resource::<SensorConsumers>();
         let preset = app.world().get_resource::<Preset>().cloned().unwrap_or_default();
         app.insert_resource(SensorTables::from_preset(&preset));
-        app.configure_sets(
-            SimTick,
-            (SensorSystems::Prepare, SensorSystems::Cast).chain().in_set(TickSystems::Sense),
-        );
+        app.configure_sets(SimTick, (SensorSystems::Prepare, SensorSystems::Cast).chain().in_set(TickSystems::Sense));
         app.add_systems(SimTick, prepare_sensor_tables.in_set(SensorSystems::Prepare));
         app.add_systems(
             SimTick,
@@ -203,13 +200,9 @@ pub fn cast_lidar_rays(
     mut agents: Query<(&InEnv, &Pose, &mut Lidar)>,
 ) {
     let Ok(scanner) = tables.lidar() else { return };
-    let mut work: Vec<_> = agents
-        .iter_mut()
-        .filter_map(|(env, pose, lidar)| Some((running_map(&envs, env)?, pose, lidar)))
-        .collect();
-    work.par_iter_mut()
-        .with_min_len(MIN_AGENTS_PER_TASK)
-        .for_each(|(map, pose, lidar)| scanner.scan(map, pose, lidar));
+    let mut work: Vec<_> =
+        agents.iter_mut().filter_map(|(env, pose, lidar)| Some((running_map(&envs, env)?, pose, lidar))).collect();
+    work.par_iter_mut().with_min_len(MIN_AGENTS_PER_TASK).for_each(|(map, pose, lidar)| scanner.scan(map, pose, lidar));
 }
 
 /// Renders the [`Camera`] of every agent whose environment's episode is running, in parallel
@@ -220,10 +213,8 @@ pub fn render_cameras(
     mut agents: Query<(&InEnv, &Pose, &mut Camera)>,
 ) {
     let Ok(renderer) = tables.camera() else { return };
-    let mut work: Vec<_> = agents
-        .iter_mut()
-        .filter_map(|(env, pose, camera)| Some((running_map(&envs, env)?, pose, camera)))
-        .collect();
+    let mut work: Vec<_> =
+        agents.iter_mut().filter_map(|(env, pose, camera)| Some((running_map(&envs, env)?, pose, camera))).collect();
     work.par_iter_mut()
         .with_min_len(MIN_AGENTS_PER_TASK)
         .for_each(|(map, pose, camera)| renderer.render(map, pose, camera));
@@ -403,7 +394,13 @@ mod tests {
         assert_eq!(consumers.every_running_agent(Some(&builtin)), R::BOTH);
         assert_eq!(consumers.every_running_agent(None), R::NONE);
         let mut custom = ObservationFeatures::empty();
-        let spec = cavenav_core::FeatureSpec::new("goal_distance", vec![1], cavenav_core::Dtype::F32, cavenav_core::FeatureKind::Vector, 1.0);
+        let spec = cavenav_core::FeatureSpec::new(
+            "goal_distance",
+            vec![1],
+            cavenav_core::Dtype::F32,
+            cavenav_core::FeatureKind::Vector,
+            1.0,
+        );
         custom.register(spec, |_| None).unwrap();
         assert_eq!(R::of_features(&custom), R::BOTH);
         assert_eq!(R::of_features(&ObservationFeatures::empty()), R::NONE);

@@ -177,10 +177,8 @@ pub fn cast_ray_dir(map: &CaveMap, origin: Vec2, dir: Vec2, max_range: f32) -> R
                 IVec2::new(cell.x + x.step, cell.y + y.step),
             ];
             let kinds = candidates.map(|c| grid.get(c));
-            let pick = kinds
-                .iter()
-                .position(|k| *k == Cell::Goal)
-                .or_else(|| kinds.iter().position(|k| k.blocks_rays()));
+            let pick =
+                kinds.iter().position(|k| *k == Cell::Goal).or_else(|| kinds.iter().position(|k| k.blocks_rays()));
             if let Some(i) = pick {
                 return RayHit::at(t, candidates[i], kinds[i], Face::Corner);
             }
@@ -220,7 +218,11 @@ pub fn cast_ray_dir(map: &CaveMap, origin: Vec2, dir: Vec2, max_range: f32) -> R
 #[inline]
 fn floor_i32(x: f32) -> i32 {
     let t = x as i32;
-    if (t as f32) > x { t.saturating_sub(1) } else { t }
+    if (t as f32) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// The map's cells with one bounds check per lookup.

@@ -137,19 +137,14 @@ mod tests {
 
     #[test]
     fn every_control_has_a_pad_button_and_a_legend_line() {
-        let bound: Vec<Control> = [
-            PadButton::South,
-            PadButton::West,
-            PadButton::North,
-            PadButton::RightTrigger,
-            PadButton::LeftTrigger,
-        ]
-        .iter()
-        .filter_map(|&b| match pad_button_binding(b) {
-            Some(Binding::Control(c)) => Some(c),
-            _ => None,
-        })
-        .collect();
+        let bound: Vec<Control> =
+            [PadButton::South, PadButton::West, PadButton::North, PadButton::RightTrigger, PadButton::LeftTrigger]
+                .iter()
+                .filter_map(|&b| match pad_button_binding(b) {
+                    Some(Binding::Control(c)) => Some(c),
+                    _ => None,
+                })
+                .collect();
         assert_eq!(bound, &Control::ALL[..5]);
         assert_eq!(legend().len(), 3 + Control::ALL.len());
     }

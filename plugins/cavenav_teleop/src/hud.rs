@@ -107,7 +107,10 @@ pub fn status_lines(s: &SessionStatus) -> Vec<String> {
     vec![
         format!("mode       {mode}"),
         format!("recording  {recording}"),
-        format!("dataset    {} episodes, {} frames (+{} this episode)", s.dataset_episodes, s.dataset_frames, s.episode_frames),
+        format!(
+            "dataset    {} episodes, {} frames (+{} this episode)",
+            s.dataset_episodes, s.dataset_frames, s.episode_frames
+        ),
         format!("episode    {}  step {}", s.episode, s.steps),
         format!("last       {outcome}"),
         format!("loss       {loss}  ({} frames to train on)", s.training_frames),

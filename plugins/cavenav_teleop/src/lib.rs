@@ -17,8 +17,8 @@ pub use gamepad::Gamepads;
 pub use input::{Key, PadAxis, PadButton, SessionEvent};
 pub use mapper::InputMapper;
 pub use plugin::{
-    collect_training_frames, decide_teleop, extend_endless_plan, EndlessPlan, TeleopCommand, TeleopDriven, TeleopPlugin,
-    TeleopSystems, TELEOP,
+    collect_training_frames, decide_teleop, extend_endless_plan, EndlessPlan, TeleopCommand, TeleopDriven,
+    TeleopPlugin, TeleopSystems, TELEOP,
 };
 pub use session::{
     load_fitting, RecordingState, SessionConfig, SessionDriver, SessionError, SessionStatus, SessionSummary,

@@ -69,11 +69,19 @@ impl Plugin for TeleopPlugin {
     }
 }
 
+/// The agents a person drives, as [`decide_teleop`] reads and writes them.
+type TeleopAgents<'w, 's> = Query<
+    'w,
+    's,
+    (&'static InEnv, &'static Camera, &'static Lidar, &'static mut Action),
+    (With<Agent>, With<TeleopDriven>),
+>;
+
 /// See [`TeleopPlugin`].
 pub fn decide_teleop(
     command: Res<TeleopCommand>,
     model: Option<Res<PolicyModel>>,
-    mut agents: Query<(&InEnv, &Camera, &Lidar, &mut Action), (With<Agent>, With<TeleopDriven>)>,
+    mut agents: TeleopAgents,
     episodes: Query<&Episode>,
     mut lidar_scratch: Local<Vec<f32>>,
     mut logged: Local<bool>,
@@ -110,17 +118,21 @@ pub fn decide_teleop(
 }
 
 /// The recorded agents whose frames [`collect_training_frames`] keeps.
-type RecordedAgents<'w, 's> =
-    Query<'w, 's, (Entity, &'static InEnv, &'static Action), (With<Agent>, With<Recording>)>;
+type RecordedAgents<'w, 's> = Query<'w, 's, (Entity, &'static InEnv, &'static Action), (With<Agent>, With<Recording>)>;
 
 /// See [`TeleopPlugin`]. Exclusive: the features the network reads are extracted from whole
 /// agent entities (`ObservationFeatures`).
-pub fn collect_training_frames(world: &mut World, agents: &mut SystemState<(RecordedAgents, Query<&Episode>)>, mut logged: Local<bool>) {
+pub fn collect_training_frames(
+    world: &mut World,
+    agents: &mut SystemState<(RecordedAgents, Query<&Episode>)>,
+    mut logged: Local<bool>,
+) {
     world.try_resource_scope(|world, mut set: Mut<TrainingSet>| {
         let world: &World = world;
         let Ok((agents, episodes)) = agents.get(world) else { return };
         let Some(features) = world.get_resource::<ObservationFeatures>() else { return };
-        let indices: Option<Vec<usize>> = set.layout().specs().iter().map(|spec| features.index_of(&spec.name)).collect();
+        let indices: Option<Vec<usize>> =
+            set.layout().specs().iter().map(|spec| features.index_of(&spec.name)).collect();
         let Some(indices) = indices else {
             log_once(&mut logged, "teleop: the App lacks a feature the network reads; no frame kept for training");
             return;

@@ -25,8 +25,8 @@ use cavenav_recorder::{Dataset, DatasetError, DatasetInfo, DatasetWriter, Record
 use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Suite};
 
 use crate::{
-    BackgroundTrainer, Control, EndlessPlan, InputMapper, SessionEvent, TeleopCommand, TeleopPlugin,
-    TraceWriter, TrainSettings, TrainingResult, TrainingSet,
+    BackgroundTrainer, Control, EndlessPlan, InputMapper, SessionEvent, TeleopCommand, TeleopPlugin, TraceWriter,
+    TrainSettings, TrainingResult, TrainingSet,
 };
 
 /// Notices kept for the screen.
@@ -672,12 +672,17 @@ pub fn load_fitting(path: &Path, preset: &Preset) -> Result<PolicyModel, String>
 
 /// Counts the episodes and frames of the dataset at `dir`; a person's session also keeps its
 /// frames for training, as `net` reads them (the paper trains on all the data so far).
-fn read_existing(dir: &Path, driver: SessionDriver, net: &PolicyNet) -> Result<((u64, u64), TrainingSet), SessionError> {
+fn read_existing(
+    dir: &Path,
+    driver: SessionDriver,
+    net: &PolicyNet,
+) -> Result<((u64, u64), TrainingSet), SessionError> {
     let dataset = Dataset::open(dir).map_err(|source| SessionError::Dataset { dir: dir.to_path_buf(), source })?;
     let counts = (dataset.len() as u64, dataset.total_frames());
     let training = match driver {
-        SessionDriver::Person if !dataset.is_empty() => TrainingSet::load(&dataset, net.inputs())
-            .map_err(|e| SessionError::Dataset { dir: dir.to_path_buf(), source: DatasetError::Recorder(e.to_string()) })?,
+        SessionDriver::Person if !dataset.is_empty() => TrainingSet::load(&dataset, net.inputs()).map_err(|e| {
+            SessionError::Dataset { dir: dir.to_path_buf(), source: DatasetError::Recorder(e.to_string()) }
+        })?,
         _ => TrainingSet::new(net.inputs()),
     };
     Ok((counts, training))

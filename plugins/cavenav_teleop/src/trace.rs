@@ -124,7 +124,8 @@ impl Trace {
     pub fn load(path: &Path) -> Result<Self, TraceError> {
         let io = |source| TraceError::Io { path: path.to_path_buf(), source };
         let reader = BufReader::new(File::open(path).map_err(io)?);
-        let malformed = |line: usize, message: String| TraceError::Malformed { path: path.to_path_buf(), line, message };
+        let malformed =
+            |line: usize, message: String| TraceError::Malformed { path: path.to_path_buf(), line, message };
         let mut header = None;
         let mut records: Vec<TraceRecord> = Vec::new();
         for (i, line) in reader.lines().enumerate() {
@@ -143,7 +144,10 @@ impl Trace {
             if let Some(previous) = records.last()
                 && record.tick < previous.tick
             {
-                return Err(malformed(n, format!("tick {} comes after tick {}: ticks never decrease", record.tick, previous.tick)));
+                return Err(malformed(
+                    n,
+                    format!("tick {} comes after tick {}: ticks never decrease", record.tick, previous.tick),
+                ));
             }
             records.push(record);
         }
@@ -267,9 +271,12 @@ mod tests {
             session: session(),
         })
         .unwrap();
-        let msg = load(&format!("{header}\n{{\"tick\":1,\"event\":{{\"type\":\"key\",\"key\":\"w\",\"pressed\":true}}}}\nnot json\n"));
+        let msg = load(&format!(
+            "{header}\n{{\"tick\":1,\"event\":{{\"type\":\"key\",\"key\":\"w\",\"pressed\":true}}}}\nnot json\n"
+        ));
         assert!(msg.contains("bad.jsonl, line 3"), "{msg}");
-        let msg = load(&format!("{header}\n{{\"tick\":1,\"event\":{{\"type\":\"key\",\"key\":\"q\",\"pressed\":true}}}}\n"));
+        let msg =
+            load(&format!("{header}\n{{\"tick\":1,\"event\":{{\"type\":\"key\",\"key\":\"q\",\"pressed\":true}}}}\n"));
         assert!(msg.contains("line 2") && msg.contains('q'), "{msg}");
         let msg = load(&format!("{header}\n{{\"tick\":5,\"event\":{{\"type\":\"quit\"}}}}\n{{\"tick\":4,\"event\":{{\"type\":\"quit\"}}}}\n"));
         assert!(msg.contains("line 3") && msg.contains("never decrease"), "{msg}");

@@ -15,7 +15,7 @@ use bevy_ecs::prelude::{Entity, Resource};
 use cavenav_core::{Action, FeatureValue, Silent};
 use cavenav_policy::{InputLayout, PolicyError, PolicyNet};
 use cavenav_recorder::Dataset;
-use cavenav_train::{EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError, train_epoch};
+use cavenav_train::{train_epoch, EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError};
 
 /// Every frame recorded for training so far (the paper's in-memory dataset), as the network's
 /// inputs.

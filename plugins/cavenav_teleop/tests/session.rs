@@ -141,8 +141,9 @@ fn controls_report_what_they_cannot_do() {
     assert!(s.notices().any(|n| n.starts_with("model loaded")));
     // A model of another config at the load path: refused, the session goes on.
     let other = ModelConfig { image_width: 32, image_height: 32, ..ModelConfig::paper() };
-    let net = PolicyNet::init(&ModelConfig { conv_filters: vec![], head_widths: vec![4], lidar_widths: vec![], ..other }, 0)
-        .unwrap();
+    let net =
+        PolicyNet::init(&ModelConfig { conv_filters: vec![], head_widths: vec![4], lidar_widths: vec![], ..other }, 0)
+            .unwrap();
     net.save(data.with_extension("safetensors"), &Default::default()).unwrap();
     press(&mut s, Key::K);
     let last = s.notices().last().unwrap().to_string();
@@ -156,7 +157,13 @@ fn a_network_of_another_config_cannot_start_a_session() {
     let preset = Preset::paper();
     let mut config = common_config(&dir.path().join("d"));
     config.net = PolicyNet::init(
-        &ModelConfig { lidar_rays: 8, conv_filters: vec![], head_widths: vec![4], lidar_widths: vec![], ..ModelConfig::paper() },
+        &ModelConfig {
+            lidar_rays: 8,
+            conv_filters: vec![],
+            head_widths: vec![4],
+            lidar_widths: vec![],
+            ..ModelConfig::paper()
+        },
         0,
     )
     .unwrap();

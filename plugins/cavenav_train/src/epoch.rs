@@ -286,9 +286,8 @@ mod tests {
         assert_eq!(held.len(), 2);
         assert!(a.train.iter().all(|&i| !held.contains(&f.episode_of[i])), "no episode on both sides");
         assert_eq!(a, Split::by_episode(&f, 0.2, 7), "same seed, same split");
-        let others: Vec<BTreeSet<u64>> = (0..8)
-            .map(|s| Split::by_episode(&f, 0.2, s).val.iter().map(|&i| f.episode_of[i]).collect())
-            .collect();
+        let others: Vec<BTreeSet<u64>> =
+            (0..8).map(|s| Split::by_episode(&f, 0.2, s).val.iter().map(|&i| f.episode_of[i]).collect()).collect();
         assert!(others.iter().any(|o| *o != held), "the seed chooses the held-out episodes");
     }
 

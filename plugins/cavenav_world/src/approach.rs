@@ -80,7 +80,8 @@ mod tests {
             assert_eq!(map.start_heading_deg % 5.0, 0.0);
             assert!((-180.0..180.0).contains(&map.start_heading_deg));
             let to_goal = goal.as_vec2() + Vec2::splat(0.5) - map.start;
-            let off = (map.start_heading_deg - to_goal.y.atan2(to_goal.x).to_degrees() + 540.0).rem_euclid(360.0) - 180.0;
+            let off =
+                (map.start_heading_deg - to_goal.y.atan2(to_goal.x).to_degrees() + 540.0).rem_euclid(360.0) - 180.0;
             assert!(off.abs() <= 92.5, "seed {seed}: heading {off} degrees off the goal");
             headings.insert(map.start_heading_deg as i32);
         }

@@ -46,8 +46,13 @@ pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, Wo
     let start = map.start;
     let reach2 = (radius + GOAL_MIN_GAP).powi(2);
     let far = |i: &usize| cell_distance2(start, *i as u32 % width, *i as u32 / width) > reach2;
-    let free: Vec<usize> =
-        map.cells().iter().enumerate().filter(|&(i, &cell)| cell == Cell::Free && touchable[i]).map(|(i, _)| i).collect();
+    let free: Vec<usize> = map
+        .cells()
+        .iter()
+        .enumerate()
+        .filter(|&(i, &cell)| cell == Cell::Free && touchable[i])
+        .map(|(i, _)| i)
+        .collect();
     let beyond: Vec<usize> = free.iter().copied().filter(far).collect();
     let candidates = if beyond.is_empty() { free } else { beyond };
     let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;

@@ -3,6 +3,7 @@
 mod approach;
 mod caves;
 mod clearance;
+mod episodes;
 mod error;
 mod files;
 mod generator;
@@ -13,11 +14,14 @@ mod rng;
 mod test_maps;
 mod text;
 mod winding;
-mod episodes;
 
 pub use approach::{start_near_goal, APPROACH_MAX_PATH};
 pub use caves::{generate_caves, CavesMap};
 pub use clearance::{clearance_grid, reachable_centres, touchable_cells};
+pub use episodes::{
+    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems, MapSource,
+    Suite,
+};
 pub use error::{Location, MapFileProblem, WorldError};
 pub use files::{load_map, save_map, MapFormat};
 pub use generator::Generator;
@@ -26,9 +30,6 @@ pub use png::{from_image, load_png, save_png, to_image, FREE_RGB, GOAL_RGB, STAR
 pub use test_maps::{TestMap, TEST_MAPS};
 pub use text::{load_text, parse_text, save_text, to_text, to_text_with_notes, MAX_MAP_SIDE, TEXT_HEADER};
 pub use winding::{generate_winding, WindingMap, MAX_ATTEMPTS};
-pub use episodes::{
-    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems, MapSource, Suite,
-};
 
 /// The usual imports for making maps.
 pub mod prelude {

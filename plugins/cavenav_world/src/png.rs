@@ -52,9 +52,7 @@ const PALETTE: [([u8; 3], Ink); 5] = [
 ];
 
 fn classify(rgb: [u8; 3]) -> Option<Ink> {
-    let distance2 = |c: [u8; 3]| -> u32 {
-        (0..3).map(|i| (i32::from(rgb[i]) - i32::from(c[i])).pow(2) as u32).sum()
-    };
+    let distance2 = |c: [u8; 3]| -> u32 { (0..3).map(|i| (i32::from(rgb[i]) - i32::from(c[i])).pow(2) as u32).sum() };
     let (colour, ink) = PALETTE.iter().min_by_key(|(c, _)| distance2(*c))?;
     (distance2(*colour) <= MAX_COLOUR_DISTANCE.pow(2)).then_some(*ink)
 }

@@ -81,8 +81,9 @@ mod tests {
     fn files_match_their_seeds() {
         for t in TEST_MAPS {
             let path = maps_dir().join(t.file_name());
-            let on_disk = std::fs::read_to_string(&path)
-                .unwrap_or_else(|e| panic!("{}: {e}; run `cargo run -p cavenav_world --example make_test_maps`", path.display()));
+            let on_disk = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+                panic!("{}: {e}; run `cargo run -p cavenav_world --example make_test_maps`", path.display())
+            });
             assert!(
                 on_disk == t.file_text().unwrap(),
                 "{} differs from seed {}: rerun `cargo run -p cavenav_world --example make_test_maps`",

@@ -306,8 +306,11 @@ mod tests {
 
     #[test]
     fn the_documented_example_parses() {
-        let m = parse_text("; cavenav map v1\n; heading = -90\n; start = 3.25 1.5\n#######\n#..S..#\n#....G#\n#######\n", "doc")
-            .unwrap();
+        let m = parse_text(
+            "; cavenav map v1\n; heading = -90\n; start = 3.25 1.5\n#######\n#..S..#\n#....G#\n#######\n",
+            "doc",
+        )
+        .unwrap();
         assert_eq!((m.start, m.goal()), (Vec2::new(3.25, 1.5), Some(UVec2::new(5, 2))));
     }
 
@@ -338,7 +341,10 @@ mod tests {
 
     #[test]
     fn errors_name_line_and_column() {
-        assert_eq!(problem("###\n#S?\n###\n"), (Location::Text { line: 2, column: 3 }, MapFileProblem::UnknownChar('?')));
+        assert_eq!(
+            problem("###\n#S?\n###\n"),
+            (Location::Text { line: 2, column: 3 }, MapFileProblem::UnknownChar('?'))
+        );
         assert_eq!(
             problem("###\n#S#.\n###\n"),
             (Location::Text { line: 2, column: 4 }, MapFileProblem::Ragged { expected: 3, found: 4 })
@@ -350,11 +356,17 @@ mod tests {
         assert_eq!(problem("###\n#.#\n###\n"), (Location::Whole, MapFileProblem::NoStart));
         assert_eq!(
             problem("####\n#SS#\n####\n"),
-            (Location::Text { line: 2, column: 3 }, MapFileProblem::TwoStarts { first: Location::Text { line: 2, column: 2 } })
+            (
+                Location::Text { line: 2, column: 3 },
+                MapFileProblem::TwoStarts { first: Location::Text { line: 2, column: 2 } }
+            )
         );
         assert_eq!(
             problem("####\n#SG#\n#G.#\n####\n"),
-            (Location::Text { line: 3, column: 2 }, MapFileProblem::TwoGoals { first: Location::Text { line: 2, column: 3 } })
+            (
+                Location::Text { line: 3, column: 2 },
+                MapFileProblem::TwoGoals { first: Location::Text { line: 2, column: 3 } }
+            )
         );
         assert_eq!(problem(""), (Location::Whole, MapFileProblem::Empty));
         assert_eq!(problem("; only comments\n\n"), (Location::Whole, MapFileProblem::Empty));

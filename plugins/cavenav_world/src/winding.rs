@@ -76,10 +76,7 @@ fn draw(preset: &Preset, rng: &mut ChaCha8Rng) -> Result<(CaveMap, u32), String>
     // The walk: `line` holds the carved 1-cell path, in order; `carved` marks it.
     let mut carved = vec![false; (w * h) as usize];
     let mut line: Vec<IVec2> = Vec::with_capacity(256);
-    let mut node = IVec2::new(
-        lo + below(rng, (hi.x - lo) as u32) as i32,
-        lo + below(rng, (hi.y - lo) as u32) as i32,
-    );
+    let mut node = IVec2::new(lo + below(rng, (hi.x - lo) as u32) as i32, lo + below(rng, (hi.y - lo) as u32) as i32);
     let mut segments = 0u32;
     loop {
         let mut dirs = [IVec2::X, IVec2::NEG_X, IVec2::Y, IVec2::NEG_Y];
@@ -118,9 +115,7 @@ fn draw(preset: &Preset, rng: &mut ChaCha8Rng) -> Result<(CaveMap, u32), String>
     map.start_heading_deg = -90.0;
 
     let radius = preset.agent.radius;
-    let fits = disk_stencil(radius)
-        .iter()
-        .all(|&(dx, dy)| map.get(start_cell.x + dx, start_cell.y + dy) != Cell::Wall);
+    let fits = disk_stencil(radius).iter().all(|&(dx, dy)| map.get(start_cell.x + dx, start_cell.y + dy) != Cell::Wall);
     if !fits {
         return Err(format!("the agent's body (radius {radius}) does not fit at the start"));
     }

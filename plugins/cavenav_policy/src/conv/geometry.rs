@@ -72,12 +72,7 @@ pub struct ConvGeometry {
 }
 
 /// Output length and padding before, for one axis.
-pub(crate) fn axis_output(
-    input: usize,
-    kernel: usize,
-    stride: usize,
-    padding: Padding,
-) -> Option<(usize, usize)> {
+pub(crate) fn axis_output(input: usize, kernel: usize, stride: usize, padding: Padding) -> Option<(usize, usize)> {
     if input == 0 || kernel == 0 || stride == 0 {
         return None;
     }
@@ -106,20 +101,12 @@ impl ConvGeometry {
         if in_c == 0 || out_c == 0 {
             return Err(bad(format!("zero channels (in {in_c}, out {out_c})")));
         }
-        let (out_h, pad_top) = axis_output(in_h, spec.kernel, spec.stride, spec.padding)
-            .ok_or_else(|| {
-                bad(format!(
-                    "height {in_h} with kernel {} stride {} ({:?})",
-                    spec.kernel, spec.stride, spec.padding
-                ))
-            })?;
-        let (out_w, pad_left) = axis_output(in_w, spec.kernel, spec.stride, spec.padding)
-            .ok_or_else(|| {
-                bad(format!(
-                    "width {in_w} with kernel {} stride {} ({:?})",
-                    spec.kernel, spec.stride, spec.padding
-                ))
-            })?;
+        let (out_h, pad_top) = axis_output(in_h, spec.kernel, spec.stride, spec.padding).ok_or_else(|| {
+            bad(format!("height {in_h} with kernel {} stride {} ({:?})", spec.kernel, spec.stride, spec.padding))
+        })?;
+        let (out_w, pad_left) = axis_output(in_w, spec.kernel, spec.stride, spec.padding).ok_or_else(|| {
+            bad(format!("width {in_w} with kernel {} stride {} ({:?})", spec.kernel, spec.stride, spec.padding))
+        })?;
         Ok(Self {
             batch,
             in_h,

@@ -23,9 +23,9 @@ pub use geometry::{Activation, Conv2dSpec, ConvGeometry, Padding};
 use dfdx::prelude::{Cpu, PutTape, ReshapeTo, SplitTape, Tape, Tensor, TensorFromVec};
 use dfdx::shapes::HasShape;
 
-use crate::PolicyError;
-use crate::param::{Param, lock};
+use crate::param::{lock, Param};
 use crate::pool;
+use crate::PolicyError;
 
 /// A runtime-shaped 4-D tensor shape: `[batch, height, width, channels]` for activations.
 pub type Shape4 = (usize, usize, usize, usize);
@@ -57,15 +57,7 @@ pub fn conv2d<T: Tape<f32, Cpu>>(
 
     let mut out = vec![0.0f32; batch * geom.out_sample_len()];
     let mut mask = (T::OWNS_TAPE && relu).then(|| pool::BOOL.take(out.len()));
-    kernels::forward(
-        &geom,
-        &x_data,
-        weight.values(),
-        bias.values(),
-        relu,
-        &mut out,
-        mask.as_deref_mut(),
-    );
+    kernels::forward(&geom, &x_data, weight.values(), bias.values(), relu, &mut out, mask.as_deref_mut());
     let out = dev.try_tensor_from_vec(out, (batch, geom.out_h, geom.out_w, geom.out_c))?;
 
     if !T::OWNS_TAPE {
@@ -73,11 +65,7 @@ pub fn conv2d<T: Tape<f32, Cpu>>(
         return Ok(out.put_tape(tape));
     }
     let (x_ghost, out_ghost) = (x.ghost(), out.ghost());
-    let (w_values, w_grad, b_grad) = (
-        weight.shared_values(),
-        weight.shared_grad(),
-        bias.shared_grad(),
-    );
+    let (w_values, w_grad, b_grad) = (weight.shared_values(), weight.shared_grad(), bias.shared_grad());
     let input_grad = spec.input_grad;
     drop(x);
     tape.add_backward_op(move |grads| {
@@ -113,10 +101,7 @@ pub(crate) fn conv2d_values(
 ) -> Result<(Vec<f32>, SampleShape), PolicyError> {
     let geom = geometry_of(batch, in_shape, weight, bias, spec)?;
     if x.len() != batch * geom.in_sample_len() {
-        return Err(PolicyError::ConvShape(format!(
-            "{} input values for {batch} samples of {in_shape:?}",
-            x.len()
-        )));
+        return Err(PolicyError::ConvShape(format!("{} input values for {batch} samples of {in_shape:?}", x.len())));
     }
     // Every output is written by the kernels (tested), so a pooled buffer needs no zeroing.
     let mut out = pool::F32.take(batch * geom.out_sample_len());

@@ -18,30 +18,16 @@ struct Case {
 }
 
 fn spec(kernel: usize, stride: usize, padding: Padding, activation: Activation) -> Conv2dSpec {
-    Conv2dSpec {
-        kernel,
-        stride,
-        padding,
-        activation,
-        input_grad: true,
-    }
+    Conv2dSpec { kernel, stride, padding, activation, input_grad: true }
 }
 
 fn random(len: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
     // Values on a 1/64 grid, exactly representable in f32, so f32 and f64 see the same data.
-    (0..len)
-        .map(|_| f64::from(rng.random_range(-64i32..=64)) / 64.0)
-        .collect()
+    (0..len).map(|_| f64::from(rng.random_range(-64i32..=64)) / 64.0).collect()
 }
 
 /// Direct convolution in f64: returns the output (after activation) and the pre-activation.
-fn naive_forward(
-    g: &ConvGeometry,
-    act: Activation,
-    x: &[f64],
-    w: &[f64],
-    b: &[f64],
-) -> (Vec<f64>, Vec<f64>) {
+fn naive_forward(g: &ConvGeometry, act: Activation, x: &[f64], w: &[f64], b: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let mut pre = vec![0.0; g.batch * g.out_sample_len()];
     for n in 0..g.batch {
         for oy in 0..g.out_h {
@@ -56,9 +42,7 @@ fn naive_forward(
                                 continue;
                             }
                             for ci in 0..g.in_c {
-                                let xv = x[((n * g.in_h + iy as usize) * g.in_w + ix as usize)
-                                    * g.in_c
-                                    + ci];
+                                let xv = x[((n * g.in_h + iy as usize) * g.in_w + ix as usize) * g.in_c + ci];
                                 acc += xv * w[((ky * g.kernel + kx) * g.in_c + ci) * g.out_c + co];
                             }
                         }
@@ -87,11 +71,7 @@ fn naive_backward(
     let (_, pre) = naive_forward(g, act, x, w, b);
     let dpre: Vec<f64> = match act {
         Activation::Identity => r.to_vec(),
-        Activation::Relu => r
-            .iter()
-            .zip(&pre)
-            .map(|(r, p)| if *p > 0.0 { *r } else { 0.0 })
-            .collect(),
+        Activation::Relu => r.iter().zip(&pre).map(|(r, p)| if *p > 0.0 { *r } else { 0.0 }).collect(),
     };
     let (mut dx, mut dw, mut db) = (vec![0.0; x.len()], vec![0.0; w.len()], vec![0.0; b.len()]);
     for n in 0..g.batch {
@@ -108,9 +88,7 @@ fn naive_backward(
                                 continue;
                             }
                             for ci in 0..g.in_c {
-                                let xi = ((n * g.in_h + iy as usize) * g.in_w + ix as usize)
-                                    * g.in_c
-                                    + ci;
+                                let xi = ((n * g.in_h + iy as usize) * g.in_w + ix as usize) * g.in_c + ci;
                                 let wi = ((ky * g.kernel + kx) * g.in_c + ci) * g.out_c + co;
                                 dw[wi] += d * x[xi];
                                 dx[xi] += d * w[wi];
@@ -157,10 +135,7 @@ fn assert_close(what: &str, got: &[f32], want: &[f64], tol: f64) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let err = (f64::from(*g) - w).abs();
-        assert!(
-            err <= tol * w.abs().max(1.0),
-            "{what}[{i}]: got {g}, want {w} (error {err:e})"
-        );
+        assert!(err <= tol * w.abs().max(1.0), "{what}[{i}]: got {g}, want {w} (error {err:e})");
     }
 }
 
@@ -169,49 +144,14 @@ fn cases() -> Vec<Case> {
     use Padding::*;
     vec![
         // The paper's layer type (even kernel, "same": 1 before, 2 after), batch 2.
-        Case {
-            batch: 2,
-            input: (5, 6, 3),
-            filters: 4,
-            spec: spec(4, 1, Same, Relu),
-        },
-        Case {
-            batch: 3,
-            input: (6, 5, 2),
-            filters: 3,
-            spec: spec(3, 1, Same, Identity),
-        },
-        Case {
-            batch: 2,
-            input: (7, 6, 2),
-            filters: 3,
-            spec: spec(4, 2, Same, Identity),
-        },
-        Case {
-            batch: 2,
-            input: (7, 7, 3),
-            filters: 2,
-            spec: spec(3, 2, Valid, Relu),
-        },
-        Case {
-            batch: 1,
-            input: (6, 6, 1),
-            filters: 2,
-            spec: spec(2, 1, Valid, Identity),
-        },
+        Case { batch: 2, input: (5, 6, 3), filters: 4, spec: spec(4, 1, Same, Relu) },
+        Case { batch: 3, input: (6, 5, 2), filters: 3, spec: spec(3, 1, Same, Identity) },
+        Case { batch: 2, input: (7, 6, 2), filters: 3, spec: spec(4, 2, Same, Identity) },
+        Case { batch: 2, input: (7, 7, 3), filters: 2, spec: spec(3, 2, Valid, Relu) },
+        Case { batch: 1, input: (6, 6, 1), filters: 2, spec: spec(2, 1, Valid, Identity) },
         // Strided with 8 and 16 filters: the direct kernels, on CPUs with AVX2 and FMA.
-        Case {
-            batch: 2,
-            input: (6, 7, 3),
-            filters: 8,
-            spec: spec(4, 2, Same, Relu),
-        },
-        Case {
-            batch: 1,
-            input: (7, 6, 2),
-            filters: 16,
-            spec: spec(3, 2, Valid, Identity),
-        },
+        Case { batch: 2, input: (6, 7, 3), filters: 8, spec: spec(4, 2, Same, Relu) },
+        Case { batch: 1, input: (7, 6, 2), filters: 16, spec: spec(3, 2, Valid, Identity) },
     ]
 }
 
@@ -245,12 +185,7 @@ fn gradients_match_finite_differences() {
         );
         let r = random(c.batch * g.out_sample_len(), &mut rng);
         let loss = |x: &[f64], w: &[f64], b: &[f64]| -> f64 {
-            naive_forward(&g, act, x, w, b)
-                .0
-                .iter()
-                .zip(&r)
-                .map(|(o, r)| o * r)
-                .sum()
+            naive_forward(&g, act, x, w, b).0.iter().zip(&r).map(|(o, r)| o * r).sum()
         };
         let eps = 1e-6;
         let fd = |v: &[f64], f: &dyn Fn(&[f64]) -> f64| -> Vec<f64> {
@@ -271,10 +206,7 @@ fn gradients_match_finite_differences() {
         let (nx, nw, nb) = naive_backward(&g, act, &x, &w, &b, &r);
         for (name, a, f) in [("dx", &nx, &fd_x), ("dw", &nw, &fd_w), ("db", &nb, &fd_b)] {
             for (p, q) in a.iter().zip(f.iter()) {
-                assert!(
-                    (p - q).abs() < 1e-6 * q.abs().max(1.0),
-                    "naive {name}: {p} vs fd {q}"
-                );
+                assert!((p - q).abs() < 1e-6 * q.abs().max(1.0), "naive {name}: {p} vs fd {q}");
             }
         }
         let got = run_op(&c, &x, &w, &b, &r);
@@ -292,31 +224,13 @@ fn multi_block_shapes_match_direct_formulas() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     // 40 columns x 128-wide patches: 12 rows per block, so 4 blocks with a partial last one.
     for c in [
-        Case {
-            batch: 2,
-            input: (40, 40, 8),
-            filters: 4,
-            spec: spec(4, 1, Same, Relu),
-        },
-        Case {
-            batch: 2,
-            input: (41, 40, 8),
-            filters: 5,
-            spec: spec(4, 2, Same, Relu),
-        },
+        Case { batch: 2, input: (40, 40, 8), filters: 4, spec: spec(4, 1, Same, Relu) },
+        Case { batch: 2, input: (41, 40, 8), filters: 5, spec: spec(4, 2, Same, Relu) },
         // 16 filters at stride 2: the direct kernels, on CPUs with AVX2 and FMA.
-        Case {
-            batch: 2,
-            input: (41, 40, 8),
-            filters: 16,
-            spec: spec(3, 2, Same, Relu),
-        },
+        Case { batch: 2, input: (41, 40, 8), filters: 16, spec: spec(3, 2, Same, Relu) },
     ] {
         let g = ConvGeometry::new(c.batch, c.input, c.filters, &c.spec).unwrap();
-        assert!(
-            g.out_blocks() > 1 || c.spec.stride > 1,
-            "case must span several blocks"
-        );
+        assert!(g.out_blocks() > 1 || c.spec.stride > 1, "case must span several blocks");
         let (x, w, b) = (
             random(c.batch * g.in_sample_len(), &mut rng),
             random(g.weight_len(), &mut rng),
@@ -339,18 +253,10 @@ fn gradients_accumulate_and_flow_upstream() {
     // and parameter gradients add to what is already in the gradient store.
     let dev = Cpu::default();
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let c = Case {
-        batch: 2,
-        input: (5, 5, 2),
-        filters: 3,
-        spec: spec(3, 1, Padding::Same, Activation::Identity),
-    };
+    let c = Case { batch: 2, input: (5, 5, 2), filters: 3, spec: spec(3, 1, Padding::Same, Activation::Identity) };
     let g = ConvGeometry::new(c.batch, c.input, c.filters, &c.spec).unwrap();
-    let (x, w, b) = (
-        random(c.batch * g.in_sample_len(), &mut rng),
-        random(g.weight_len(), &mut rng),
-        random(c.filters, &mut rng),
-    );
+    let (x, w, b) =
+        (random(c.batch * g.in_sample_len(), &mut rng), random(g.weight_len(), &mut rng), random(c.filters, &mut rng));
     let direct = run_op(&c, &x, &w, &b, &vec![1.0; c.batch * g.out_sample_len()]);
 
     let f32s = |v: &[f64]| v.iter().map(|&a| a as f32).collect::<Vec<f32>>();
@@ -369,10 +275,7 @@ fn gradients_accumulate_and_flow_upstream() {
     let _ = (first + second).backward();
     let pixels = (c.batch * 25) as f32;
     for v in bt.grad_values().unwrap() {
-        assert!(
-            (v - 2.0 * pixels).abs() < 1e-3,
-            "bias gradient {v} should be 2 x {pixels}"
-        );
+        assert!((v - 2.0 * pixels).abs() < 1e-3, "bias gradient {v} should be 2 x {pixels}");
     }
 }
 
@@ -384,20 +287,11 @@ fn no_input_gradient_when_not_asked() {
     let xt = dev.tensor_from_vec(vec![1.0f32; 2 * 4 * 4], (2, 4, 4, 1));
     let wt = Param::new("w", vec![3, 3, 1, 2], vec![0.5f32; 9 * 2]).unwrap();
     let bt = Param::new("b", vec![2], vec![0.0f32; 2]).unwrap();
-    let grads = conv2d(xt.leaky_trace(), &wt, &bt, &s)
-        .unwrap()
-        .sum()
-        .backward();
+    let grads = conv2d(xt.leaky_trace(), &wt, &bt, &s).unwrap().sum().backward();
     assert!(wt.grad_values().unwrap().iter().all(|v| *v > 0.0));
     // The input's gradient slot is never written: it stays absent (zeros if allocated).
     let mut grads = grads;
-    assert!(
-        grads
-            .get_or_alloc_mut(&xt)
-            .unwrap()
-            .iter()
-            .all(|v| *v == 0.0)
-    );
+    assert!(grads.get_or_alloc_mut(&xt).unwrap().iter().all(|v| *v == 0.0));
 }
 
 #[test]
@@ -407,28 +301,17 @@ fn wrong_kernel_or_bias_shape_is_an_error() {
     let xt = dev.tensor_from_vec(vec![0.0f32; 16], (1, 4, 4, 1));
     let wt = Param::new("w", vec![2, 2, 1, 2], vec![0.0f32; 8]).unwrap();
     let bt = Param::new("b", vec![2], vec![0.0f32; 2]).unwrap();
-    assert!(matches!(
-        conv2d(xt.clone(), &wt, &bt, &s),
-        Err(crate::PolicyError::ConvShape(_))
-    ));
+    assert!(matches!(conv2d(xt.clone(), &wt, &bt, &s), Err(crate::PolicyError::ConvShape(_))));
     let wt = Param::new("w", vec![3, 3, 1, 2], vec![0.0f32; 18]).unwrap();
     let bt = Param::new("b", vec![3], vec![0.0f32; 3]).unwrap();
-    assert!(matches!(
-        conv2d(xt, &wt, &bt, &s),
-        Err(crate::PolicyError::ConvShape(_))
-    ));
+    assert!(matches!(conv2d(xt, &wt, &bt, &s), Err(crate::PolicyError::ConvShape(_))));
 }
 
 #[test]
 fn stride_one_paths_agree() {
     // The window kernels (used for stride 1) and the general im2col kernels on the same data.
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let c = Case {
-        batch: 2,
-        input: (19, 23, 5),
-        filters: 7,
-        spec: spec(4, 1, Padding::Same, Activation::Relu),
-    };
+    let c = Case { batch: 2, input: (19, 23, 5), filters: 7, spec: spec(4, 1, Padding::Same, Activation::Relu) };
     let g = ConvGeometry::new(c.batch, c.input, c.filters, &c.spec).unwrap();
     let f32s = |v: Vec<f64>| v.into_iter().map(|a| a as f32).collect::<Vec<f32>>();
     let x = f32s(random(c.batch * g.in_sample_len(), &mut rng));
@@ -438,11 +321,7 @@ fn stride_one_paths_agree() {
     let (mut out_a, mut out_b) = (vec![0.0; dout.len()], vec![0.0; dout.len()]);
     kernels::window::forward(&g, &x, &w, &b, true, &mut out_a, None);
     kernels::im2col::forward(&g, &x, &w, &b, true, &mut out_b, None);
-    let close = |a: &[f32], b: &[f32]| {
-        a.iter()
-            .zip(b)
-            .all(|(p, q)| (p - q).abs() <= 1e-5 * q.abs().max(1.0))
-    };
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(p, q)| (p - q).abs() <= 1e-5 * q.abs().max(1.0));
     assert!(close(&out_a, &out_b));
     let mask: Vec<bool> = out_a.iter().map(|v| *v > 0.0).collect();
     let dpre = kernels::mask_gradient(&dout, &mask);
@@ -452,8 +331,5 @@ fn stride_one_paths_agree() {
     let (mut dx_a, mut dx_b) = (vec![1.0; x.len()], vec![1.0; x.len()]);
     kernels::window::backward_input(&g, &w, &dpre, &mut dx_a);
     kernels::im2col::backward_input(&g, &w, &dpre, &mut dx_b);
-    assert!(
-        close(&dx_a, &dx_b),
-        "input gradients (added onto ones) differ"
-    );
+    assert!(close(&dx_a, &dx_b), "input gradients (added onto ones) differ");
 }

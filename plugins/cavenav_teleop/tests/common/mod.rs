@@ -8,8 +8,7 @@ use bevy_app::App;
 use cavenav_core::{CaveMap, Cell, CorePlugin, Preset};
 use cavenav_policy::{InputNormalization, ModelConfig, PolicyNet};
 use cavenav_teleop::{
-    Key, SessionConfig, SessionDriver, SessionEvent, Takeover, TeleopSession, TraceSession, TraceWriter,
-    TrainSettings,
+    Key, SessionConfig, SessionDriver, SessionEvent, Takeover, TeleopSession, TraceSession, TraceWriter, TrainSettings,
 };
 use cavenav_world::{MapSource, Suite};
 use glam::{UVec2, Vec2};

@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, block_gradients, finish_band, pad_input_rows, with_scratch};
+use super::{add_into, band_jobs, block_gradients, finish_band, pad_input_rows, with_scratch, BandJob};
 use crate::conv::geometry::ConvGeometry;
 
 /// Pixels summed in one chain by the weight gradient: a block's pixels are cut into chains of
@@ -77,22 +77,15 @@ pub(crate) fn forward(
     let rows = 256usize.div_ceil(ow).clamp(1, g.out_h);
     let band_len = padded_width(g) * g.in_c;
     let jobs = band_jobs(out, mask, g.out_sample_len(), rows * ow * oc);
-    jobs.into_par_iter().for_each(
-        |BandJob {
-             sample,
-             band,
-             out,
-             mask,
-         }| {
-            let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
-            let nr = out.len() / (ow * oc);
-            with_scratch([band_height(g, nr) * band_len, out.len(), 0], |[padded, sums, _]| {
-                pad_band(g, x_b, band * rows, nr, padded);
-                sums_fma(g, padded, w, sums);
-                finish_band(out, sums, b, relu, mask);
-            });
-        },
-    );
+    jobs.into_par_iter().for_each(|BandJob { sample, band, out, mask }| {
+        let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
+        let nr = out.len() / (ow * oc);
+        with_scratch([band_height(g, nr) * band_len, out.len(), 0], |[padded, sums, _]| {
+            pad_band(g, x_b, band * rows, nr, padded);
+            sums_fma(g, padded, w, sums);
+            finish_band(out, sums, b, relu, mask);
+        });
+    });
 }
 
 /// Weight and bias gradients (see [`super::backward_params`]); `g` must be [`supports`]ed.
@@ -160,7 +153,13 @@ fn sums_band<const OC: usize, const P: usize>(g: &ConvGeometry, padded: &[f32], 
 /// The sums of `P` consecutive output pixels of one row, whose first window starts at
 /// `padded[0]`, into `dst[..P * OC]`.
 #[inline(always)]
-fn pixel_sums<const OC: usize, const P: usize>(g: &ConvGeometry, padded: &[f32], row_len: usize, w: &[f32], dst: &mut [f32]) {
+fn pixel_sums<const OC: usize, const P: usize>(
+    g: &ConvGeometry,
+    padded: &[f32],
+    row_len: usize,
+    w: &[f32],
+    dst: &mut [f32],
+) {
     let (step, kc) = (g.stride * g.in_c, g.kernel * g.in_c);
     let mut acc = [[0.0f32; OC]; P];
     for (ky, w_row) in w.chunks_exact(kc * OC).enumerate() {
@@ -251,9 +250,9 @@ fn tap_sums<const OC: usize, const J: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ModelConfig;
     use crate::conv::kernels::im2col;
     use crate::conv::{Activation, Conv2dSpec, Padding};
+    use crate::ModelConfig;
 
     /// Values that round differently when summed in another order.
     fn wavy(len: usize, phase: f32) -> Vec<f32> {
@@ -314,7 +313,8 @@ mod tests {
                 for padding in [Padding::Same, Padding::Valid] {
                     // Rows with remainder pixels, single pixels, blocks longer than a chain.
                     for (in_h, in_w) in [(5, 7), (16, 16), (23, 41), (64, 64)] {
-                        let spec = Conv2dSpec { kernel, stride, padding, activation: Activation::Relu, input_grad: true };
+                        let spec =
+                            Conv2dSpec { kernel, stride, padding, activation: Activation::Relu, input_grad: true };
                         let Ok(g) = ConvGeometry::new(2, (in_h, in_w, in_c), out_c, &spec) else { continue };
                         if !supports(&g) {
                             return;
@@ -322,7 +322,8 @@ mod tests {
                         let [(out, mask, dw, db), (out_ref, mask_ref, dw_ref, db_ref)] = both_paths(&g);
                         let what = format!("k {kernel} s {stride} c {in_c}->{out_c} {padding:?} {in_h}x{in_w}");
                         assert!(close(&out, &out_ref), "forward: {what}");
-                        let masks_differ = mask.iter().zip(&mask_ref).zip(&out_ref).any(|((a, b), v)| a != b && v.abs() > 1e-4);
+                        let masks_differ =
+                            mask.iter().zip(&mask_ref).zip(&out_ref).any(|((a, b), v)| a != b && v.abs() > 1e-4);
                         assert!(!masks_differ, "mask: {what}");
                         assert!(close(&dw, &dw_ref) && close(&db, &db_ref), "gradients: {what}");
                         checked += 1;

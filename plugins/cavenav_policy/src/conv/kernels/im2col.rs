@@ -6,9 +6,9 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{BandJob, add_into, band_jobs, block_gradients, finish_band, with_scratch};
+use super::{add_into, band_jobs, block_gradients, finish_band, with_scratch, BandJob};
 use crate::conv::geometry::ConvGeometry;
-use crate::sgemm::{MatMut, MatRef, sgemm};
+use crate::sgemm::{sgemm, MatMut, MatRef};
 
 /// Walks the patch of output pixel `(oy, ox)` as runs of consecutive floats:
 /// `f(offset in the patch, offset in the sample's input or None for padding, length)`.
@@ -206,27 +206,15 @@ pub(crate) fn forward(
     let (patch, oc) = (g.patch_len(), g.out_c);
     let weights = MatRef::row_major(w, patch, oc);
     let jobs = band_jobs(out, mask, g.out_sample_len(), rows * g.out_w * oc);
-    jobs.into_par_iter().for_each(
-        |BandJob {
-             sample,
-             band,
-             out,
-             mask,
-         }| {
-            let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
-            let pixels = out.len() / oc;
-            with_scratch([pixels * patch, pixels * oc, 0], |[col, acc, _]| {
-                im2col(g, x_b, band * rows, pixels / g.out_w, col);
-                sgemm(
-                    MatMut::row_major(acc, pixels, oc),
-                    false,
-                    MatRef::row_major(col, pixels, patch),
-                    weights,
-                );
-                finish_band(out, acc, b, relu, mask);
-            });
-        },
-    );
+    jobs.into_par_iter().for_each(|BandJob { sample, band, out, mask }| {
+        let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
+        let pixels = out.len() / oc;
+        with_scratch([pixels * patch, pixels * oc, 0], |[col, acc, _]| {
+            im2col(g, x_b, band * rows, pixels / g.out_w, col);
+            sgemm(MatMut::row_major(acc, pixels, oc), false, MatRef::row_major(col, pixels, patch), weights);
+            finish_band(out, acc, b, relu, mask);
+        });
+    });
 }
 
 /// Weight and bias gradients (see [`super::backward_params`]). The per-block partial weight
@@ -235,18 +223,19 @@ pub(crate) fn forward(
 /// filters. They are transposed back once after the fixed-order sum.
 pub(crate) fn backward_params(g: &ConvGeometry, x: &[f32], dpre: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let (patch, oc) = (g.patch_len(), g.out_c);
-    let (dw_t, db) = block_gradients(g, x, dpre, (g.out_rows_per_block(), patch * oc), |x_b, oy0, rows, grad, part_wt| {
-        let pixels = rows * g.out_w;
-        with_scratch([pixels * patch, 0, 0], |[col, _, _]| {
-            im2col(g, x_b, oy0, rows, col);
-            sgemm(
-                MatMut::row_major(part_wt, oc, patch),
-                false,
-                MatRef::row_major(grad, pixels, oc).t(),
-                MatRef::row_major(col, pixels, patch),
-            );
+    let (dw_t, db) =
+        block_gradients(g, x, dpre, (g.out_rows_per_block(), patch * oc), |x_b, oy0, rows, grad, part_wt| {
+            let pixels = rows * g.out_w;
+            with_scratch([pixels * patch, 0, 0], |[col, _, _]| {
+                im2col(g, x_b, oy0, rows, col);
+                sgemm(
+                    MatMut::row_major(part_wt, oc, patch),
+                    false,
+                    MatRef::row_major(grad, pixels, oc).t(),
+                    MatRef::row_major(col, pixels, patch),
+                );
+            });
         });
-    });
     let mut dw = vec![0.0f32; patch * oc];
     for (co, row) in dw_t.chunks_exact(patch).enumerate() {
         for (p, &v) in row.iter().enumerate() {
@@ -263,20 +252,13 @@ pub(crate) fn backward_input(g: &ConvGeometry, w: &[f32], dpre: &[f32], dx: &mut
     let (patch, oc) = (g.patch_len(), g.out_c);
     let pixels = g.out_h * g.out_w;
     let weights_t = MatRef::row_major(w, patch, oc).t();
-    dx.par_chunks_mut(g.in_sample_len())
-        .enumerate()
-        .for_each(|(bi, dx_b)| {
-            let dy = &dpre[bi * g.out_sample_len()..][..g.out_sample_len()];
-            with_scratch([pixels * patch, 0, 0], |[dcol, _, _]| {
-                sgemm(
-                    MatMut::row_major(dcol, pixels, patch),
-                    false,
-                    MatRef::row_major(dy, pixels, oc),
-                    weights_t,
-                );
-                col2im(g, dcol, dx_b);
-            });
+    dx.par_chunks_mut(g.in_sample_len()).enumerate().for_each(|(bi, dx_b)| {
+        let dy = &dpre[bi * g.out_sample_len()..][..g.out_sample_len()];
+        with_scratch([pixels * patch, 0, 0], |[dcol, _, _]| {
+            sgemm(MatMut::row_major(dcol, pixels, patch), false, MatRef::row_major(dy, pixels, oc), weights_t);
+            col2im(g, dcol, dx_b);
         });
+    });
 }
 
 #[cfg(test)]
@@ -293,7 +275,8 @@ mod tests {
             for stride in [2, 3] {
                 for padding in [Padding::Same, Padding::Valid] {
                     for (in_h, in_w) in [(1, 1), (2, 5), (5, 2), (7, 6), (9, 11), (16, 16)] {
-                        let spec = Conv2dSpec { kernel, stride, padding, activation: Activation::Identity, input_grad: true };
+                        let spec =
+                            Conv2dSpec { kernel, stride, padding, activation: Activation::Identity, input_grad: true };
                         let Ok(g) = ConvGeometry::new(1, (in_h, in_w, in_c), 1, &spec) else { continue };
                         let x: Vec<f32> = (0..g.in_sample_len()).map(|i| i as f32 + 1.0).collect();
                         let patch = g.patch_len();

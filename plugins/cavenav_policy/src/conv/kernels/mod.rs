@@ -68,18 +68,10 @@ fn band_jobs<'a>(
     let mut jobs = Vec::new();
     let mut masks = mask.map(|m| m.chunks_mut(sample_len));
     for (sample, out_b) in out.chunks_mut(sample_len).enumerate() {
-        let mut mask_bands = masks
-            .as_mut()
-            .and_then(Iterator::next)
-            .map(|m| m.chunks_mut(band_len));
+        let mut mask_bands = masks.as_mut().and_then(Iterator::next).map(|m| m.chunks_mut(band_len));
         for (band, out) in out_b.chunks_mut(band_len).enumerate() {
             let mask = mask_bands.as_mut().and_then(Iterator::next);
-            jobs.push(BandJob {
-                sample,
-                band,
-                out,
-                mask,
-            });
+            jobs.push(BandJob { sample, band, out, mask });
         }
     }
     jobs
@@ -109,14 +101,7 @@ fn finish_pixel(dst: &mut [f32], src: &[f32], bias: &[f32], relu: bool, mask: Op
 /// Writes padded input rows `py0..py0 + rows` (padded-row indices: row `py` is input row
 /// `py - pad_top`) of one sample (`[in_h, in_w, in_c]`) into `dst`
 /// (`[rows, wp, in_c]`): `pad_left` zero pixels, the input row, zeros to the padded width.
-pub(crate) fn pad_input_rows(
-    g: &ConvGeometry,
-    x_b: &[f32],
-    py0: usize,
-    rows: usize,
-    wp: usize,
-    dst: &mut [f32],
-) {
+pub(crate) fn pad_input_rows(g: &ConvGeometry, x_b: &[f32], py0: usize, rows: usize, wp: usize, dst: &mut [f32]) {
     let c = g.in_c;
     let row_len = g.in_w * c;
     for (r, row) in dst.chunks_exact_mut(wp * c).take(rows).enumerate() {
@@ -158,14 +143,11 @@ pub(crate) fn backward_input(g: &ConvGeometry, w: &[f32], dpre: &[f32], dx: &mut
 pub(crate) fn mask_gradient(dout: &[f32], mask: &[bool]) -> Vec<f32> {
     const CHUNK: usize = 1 << 14;
     let mut dpre = crate::pool::F32.take(dout.len());
-    dpre.par_chunks_mut(CHUNK)
-        .zip(dout.par_chunks(CHUNK))
-        .zip(mask.par_chunks(CHUNK))
-        .for_each(|((d, g), m)| {
-            for ((d, g), keep) in d.iter_mut().zip(g).zip(m) {
-                *d = if *keep { *g } else { 0.0 };
-            }
-        });
+    dpre.par_chunks_mut(CHUNK).zip(dout.par_chunks(CHUNK)).zip(mask.par_chunks(CHUNK)).for_each(|((d, g), m)| {
+        for ((d, g), keep) in d.iter_mut().zip(g).zip(m) {
+            *d = if *keep { *g } else { 0.0 };
+        }
+    });
     dpre
 }
 
@@ -205,22 +187,19 @@ fn block_gradients(
     let oc = g.out_c;
     let part_len = weights + oc;
     let mut partials = partials_buffer(g.batch * blocks * part_len);
-    partials
-        .par_chunks_mut(part_len)
-        .enumerate()
-        .for_each(|(job, part)| {
-            let (bi, blk) = (job / blocks, job % blocks);
-            let oy0 = blk * rows;
-            let nr = rows.min(g.out_h - oy0);
-            let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
-            let first = bi * g.out_sample_len() + oy0 * g.out_w * oc;
-            let dy = &dpre[first..][..nr * g.out_w * oc];
-            let (part_w, part_b) = part.split_at_mut(weights);
-            block(x_b, oy0, nr, dy, part_w);
-            for px in dy.chunks_exact(oc) {
-                add_into(part_b, px);
-            }
-        });
+    partials.par_chunks_mut(part_len).enumerate().for_each(|(job, part)| {
+        let (bi, blk) = (job / blocks, job % blocks);
+        let oy0 = blk * rows;
+        let nr = rows.min(g.out_h - oy0);
+        let x_b = &x[bi * g.in_sample_len()..][..g.in_sample_len()];
+        let first = bi * g.out_sample_len() + oy0 * g.out_w * oc;
+        let dy = &dpre[first..][..nr * g.out_w * oc];
+        let (part_w, part_b) = part.split_at_mut(weights);
+        block(x_b, oy0, nr, dy, part_w);
+        for px in dy.chunks_exact(oc) {
+            add_into(part_b, px);
+        }
+    });
     reduce_partials(partials, weights, oc)
 }
 
@@ -237,14 +216,11 @@ fn reduce_partials(partials: Vec<f32>, weights: usize, biases: usize) -> (Vec<f3
     const CHUNK: usize = 256;
     let part_len = weights + biases;
     let mut total = vec![0.0f32; part_len];
-    total
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(ci, dst)| {
-            for part in partials.chunks_exact(part_len) {
-                add_into(dst, &part[ci * CHUNK..]);
-            }
-        });
+    total.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, dst)| {
+        for part in partials.chunks_exact(part_len) {
+            add_into(dst, &part[ci * CHUNK..]);
+        }
+    });
     crate::pool::F32.give(partials);
     let db = total.split_off(weights);
     (total, db)

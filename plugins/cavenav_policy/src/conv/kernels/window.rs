@@ -12,9 +12,9 @@
 
 use rayon::prelude::*;
 
-use super::{BandJob, band_jobs, block_gradients, finish_pixel, pad_input_rows, with_scratch};
+use super::{band_jobs, block_gradients, finish_pixel, pad_input_rows, with_scratch, BandJob};
 use crate::conv::geometry::ConvGeometry;
-use crate::sgemm::{MatMut, MatRef, sgemm};
+use crate::sgemm::{sgemm, MatMut, MatRef};
 
 /// Extended rows per GEMM: about 512, so a band's operands stay in L2.
 const TARGET_ROWS: usize = 512;
@@ -38,42 +38,29 @@ pub(crate) fn forward(
     let (wp, kc) = (ow + k - 1, k * c);
     let rows = band_rows(wp, g.out_h);
     let jobs = band_jobs(out, mask, g.out_sample_len(), rows * ow * oc);
-    jobs.into_par_iter().for_each(
-        |BandJob {
-             sample,
-             band,
-             out,
-             mut mask,
-         }| {
-            let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
-            let nr = out.len() / (ow * oc);
-            let m = (nr - 1) * wp + ow;
-            with_scratch([(nr + k - 1) * wp * c, m * oc, 0], |[padded, acc, _]| {
-                pad_input_rows(g, x_b, band * rows, nr + k - 1, wp, padded);
-                for ky in 0..k {
-                    sgemm(
-                        MatMut::row_major(acc, m, oc),
-                        ky > 0,
-                        MatRef::windows(&padded[ky * wp * c..], m, kc, c),
-                        MatRef::row_major(&w[ky * kc * oc..], kc, oc),
-                    );
+    jobs.into_par_iter().for_each(|BandJob { sample, band, out, mut mask }| {
+        let x_b = &x[sample * g.in_sample_len()..][..g.in_sample_len()];
+        let nr = out.len() / (ow * oc);
+        let m = (nr - 1) * wp + ow;
+        with_scratch([(nr + k - 1) * wp * c, m * oc, 0], |[padded, acc, _]| {
+            pad_input_rows(g, x_b, band * rows, nr + k - 1, wp, padded);
+            for ky in 0..k {
+                sgemm(
+                    MatMut::row_major(acc, m, oc),
+                    ky > 0,
+                    MatRef::windows(&padded[ky * wp * c..], m, kc, c),
+                    MatRef::row_major(&w[ky * kc * oc..], kc, oc),
+                );
+            }
+            for r in 0..nr {
+                for ox in 0..ow {
+                    let at = (r * ow + ox) * oc;
+                    let px_mask = mask.as_deref_mut().map(|m| &mut m[at..at + oc]);
+                    finish_pixel(&mut out[at..at + oc], &acc[(r * wp + ox) * oc..][..oc], b, relu, px_mask);
                 }
-                for r in 0..nr {
-                    for ox in 0..ow {
-                        let at = (r * ow + ox) * oc;
-                        let px_mask = mask.as_deref_mut().map(|m| &mut m[at..at + oc]);
-                        finish_pixel(
-                            &mut out[at..at + oc],
-                            &acc[(r * wp + ox) * oc..][..oc],
-                            b,
-                            relu,
-                            px_mask,
-                        );
-                    }
-                }
-            });
-        },
-    );
+            }
+        });
+    });
 }
 
 /// Weight and bias gradients (see [`super::backward_params`]).
@@ -118,53 +105,46 @@ pub(crate) fn backward_input(g: &ConvGeometry, w: &[f32], dpre: &[f32], dx: &mut
         for kx in 0..k {
             for co in 0..oc {
                 for ci in 0..c {
-                    wf[((ky * k + kx) * oc + co) * c + ci] =
-                        w[(((k - 1 - ky) * k + (k - 1 - kx)) * c + ci) * oc + co];
+                    wf[((ky * k + kx) * oc + co) * c + ci] = w[(((k - 1 - ky) * k + (k - 1 - kx)) * c + ci) * oc + co];
                 }
             }
         }
     }
     let rows = band_rows(wq, g.in_h);
-    dx.par_chunks_mut(g.in_sample_len())
-        .enumerate()
-        .for_each(|(bi, dx_b)| {
-            let dpre_b = bi * g.out_sample_len();
-            dx_b.par_chunks_mut(rows * iw * c)
-                .enumerate()
-                .for_each(|(band, dx_band)| {
-                    let iy0 = band * rows;
-                    let nr = dx_band.len() / (iw * c);
-                    let m = (nr - 1) * wq + iw;
-                    with_scratch([(nr + k - 1) * wq * oc, m * c, 0], |[q, acc, _]| {
-                        for (r, row) in q.chunks_exact_mut(wq * oc).enumerate() {
-                            let oy = (iy0 + r) as isize - q_top as isize;
-                            if oy < 0 || oy >= g.out_h as isize {
-                                row.fill(0.0);
-                                continue;
-                            }
-                            let (left, rest) = row.split_at_mut(q_left * oc);
-                            let (mid, right) = rest.split_at_mut(ow * oc);
-                            left.fill(0.0);
-                            mid.copy_from_slice(
-                                &dpre[dpre_b + oy as usize * ow * oc..][..mid.len()],
-                            );
-                            right.fill(0.0);
-                        }
-                        for ky in 0..k {
-                            sgemm(
-                                MatMut::row_major(acc, m, c),
-                                ky > 0,
-                                MatRef::windows(&q[ky * wq * oc..], m, ko, oc),
-                                MatRef::row_major(&wf[ky * ko * c..], ko, c),
-                            );
-                        }
-                        for r in 0..nr {
-                            let dst = &mut dx_band[r * iw * c..][..iw * c];
-                            for (d, s) in dst.iter_mut().zip(&acc[r * wq * c..]) {
-                                *d += s;
-                            }
-                        }
-                    });
-                });
+    dx.par_chunks_mut(g.in_sample_len()).enumerate().for_each(|(bi, dx_b)| {
+        let dpre_b = bi * g.out_sample_len();
+        dx_b.par_chunks_mut(rows * iw * c).enumerate().for_each(|(band, dx_band)| {
+            let iy0 = band * rows;
+            let nr = dx_band.len() / (iw * c);
+            let m = (nr - 1) * wq + iw;
+            with_scratch([(nr + k - 1) * wq * oc, m * c, 0], |[q, acc, _]| {
+                for (r, row) in q.chunks_exact_mut(wq * oc).enumerate() {
+                    let oy = (iy0 + r) as isize - q_top as isize;
+                    if oy < 0 || oy >= g.out_h as isize {
+                        row.fill(0.0);
+                        continue;
+                    }
+                    let (left, rest) = row.split_at_mut(q_left * oc);
+                    let (mid, right) = rest.split_at_mut(ow * oc);
+                    left.fill(0.0);
+                    mid.copy_from_slice(&dpre[dpre_b + oy as usize * ow * oc..][..mid.len()]);
+                    right.fill(0.0);
+                }
+                for ky in 0..k {
+                    sgemm(
+                        MatMut::row_major(acc, m, c),
+                        ky > 0,
+                        MatRef::windows(&q[ky * wq * oc..], m, ko, oc),
+                        MatRef::row_major(&wf[ky * ko * c..], ko, c),
+                    );
+                }
+                for r in 0..nr {
+                    let dst = &mut dx_band[r * iw * c..][..iw * c];
+                    for (d, s) in dst.iter_mut().zip(&acc[r * wq * c..]) {
+                        *d += s;
+                    }
+                }
+            });
         });
+    });
 }
