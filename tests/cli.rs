@@ -125,6 +125,14 @@ fn map_command_writes_text_and_png() {
     }
     let err = fails(&["map", "--generator", "spiral", "--out", dir.path().join("x.txt").to_str().unwrap()]);
     assert!(err.contains("spiral") && err.contains("winding"), "{err}");
+    // A text map converts to PNG and back to the same text.
+    let (txt, png, back) = (dir.path().join("m.txt"), dir.path().join("c.png"), dir.path().join("back.txt"));
+    for (from, to) in [(&txt, &png), (&png, &back)] {
+        let out = cavenav(&["map", "--from", from.to_str().unwrap(), "--out", to.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let cells = |p: &std::path::Path| cavenav_world::load_map(p).unwrap().cells().to_vec();
+    assert_eq!(cells(&txt), cells(&back), "text -> PNG -> text keeps every cell");
 }
 
 #[test]
@@ -265,5 +273,27 @@ fn out_of_range_counts_name_their_flag() {
     ] {
         let err = fails(args);
         assert!(err.contains(flag), "{args:?}: {err}");
+    }
+}
+
+mod flag_ranges {
+    use clap::Parser;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        /// Any value of a count flag parses or is refused naming the flag; never a panic.
+        #[test]
+        fn counts_are_parsed_or_refused_by_name(
+            flag in prop::sample::select(vec!["--episodes", "--envs", "--seed", "--threads", "--shard"]),
+            value in prop_oneof![any::<i64>().prop_map(|v| v.to_string()), "[0-9/x.][0-9/x.-]{0,23}", Just(String::new())],
+        ) {
+            let args = ["cavenav", "eval", flag, value.as_str()];
+            if let Err(e) = cavenav::cli::Cli::try_parse_from(args) {
+                let text = e.to_string();
+                prop_assert!(text.contains(flag) || text.contains(&value) , "{args:?}: {text}");
+            }
+        }
     }
 }

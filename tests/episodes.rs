@@ -26,7 +26,7 @@ fn corridor() -> CaveMap {
 fn spec(driver: &str, episodes: u64) -> RunSpec {
     RunSpec {
         preset: Preset::paper(),
-        suite: Suite { name: "corridor".into(), source: MapSource::Fixed(corridor()), max_steps: 500 },
+        suite: Suite { name: "corridor".into(), seed_name: None, source: MapSource::Fixed(corridor()), max_steps: 500 },
         seed: 0,
         episodes: (0..episodes).collect(),
         envs: 1,
@@ -115,4 +115,57 @@ fn an_unknown_driver_and_an_episode_that_cannot_start_are_errors() {
     };
     let err = err.to_string();
     assert!(err.contains("suite `random`") && err.contains("cannot start"), "{err}");
+}
+
+#[test]
+fn a_map_file_gives_the_same_episodes_wherever_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("maps")).unwrap();
+    let text = cavenav_world::to_text(&corridor_without_goal());
+    let (a, b) = (dir.path().join("maps/a.txt"), dir.path().join("copy-of-a.txt"));
+    std::fs::write(&a, &text).unwrap();
+    std::fs::write(&b, &text).unwrap();
+    let spelled = format!("{}/maps/../maps/a.txt", dir.path().display());
+    let run = |path: &str| {
+        let spec = EvalSpec { suites: vec![path.into()], episodes: 4, envs: 2, ..EvalSpec::default() };
+        evaluate(&spec, &Silent).unwrap()
+    };
+    let reports: Vec<EvalReport> =
+        [a.display().to_string(), spelled, b.display().to_string()].iter().map(|p| run(p)).collect();
+    let results = |r: &EvalReport| serde_json::to_string(&r.suites[0].results).unwrap();
+    assert_eq!(results(&reports[0]), results(&reports[1]), "the same file, spelled two ways");
+    assert_eq!(results(&reports[0]), results(&reports[2]), "a copy elsewhere");
+    assert_eq!(reports[0].to_json(), reports[1].to_json(), "the report names the file and its hash only");
+    let name = &reports[0].suites[0].summary.name;
+    assert!(name.starts_with("a.txt#") && name.len() == "a.txt#".len() + 16, "{name}");
+}
+
+/// The corridor of these tests without its goal (each episode draws one).
+fn corridor_without_goal() -> CaveMap {
+    let mut map = corridor();
+    let goal = map.goal().unwrap();
+    map.set(goal.x, goal.y, Cell::Free);
+    map
+}
+
+#[test]
+fn maps_that_no_episode_can_use_are_refused_before_any_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let refuse = |name: &str, map: &CaveMap, needle: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, cavenav_world::to_text(map)).unwrap();
+        let spec = EvalSpec { suites: vec![path.display().to_string()], episodes: 1, ..EvalSpec::default() };
+        let err = evaluate(&spec, &Silent).unwrap_err().to_string();
+        assert!(err.contains(name) && err.to_lowercase().contains(needle), "{name}: {err}");
+    };
+    // The body's disk (radius 1) around a start half a cell from the left wall.
+    let mut touching = corridor();
+    touching.start = Vec2::new(1.5, 4.5);
+    refuse("touching.txt", &touching, "wall");
+    // The goal behind a wall across the whole room.
+    let mut sealed = corridor();
+    for y in 1..8 {
+        sealed.set(10, y, Cell::Wall);
+    }
+    refuse("sealed.txt", &sealed, "reach");
 }

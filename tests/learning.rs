@@ -210,7 +210,27 @@ fn overwrite_lidar(chunk: &Path, value: f32) {
     for v in bytes[8 + n + a..8 + n + b].chunks_exact_mut(4) {
         v.copy_from_slice(&value.to_le_bytes());
     }
-    std::fs::write(chunk, bytes).unwrap();
+    std::fs::write(chunk, &bytes).unwrap();
+}
+
+/// Records the edited chunk's checksum in the dataset's index, as a recording that really held
+/// these values would have (the checksum alone would refuse the edit as damage).
+fn reseal(dataset: &Path, episode: u64) {
+    let chunk = dataset.join(format!("data/chunk-{episode:06}.safetensors"));
+    let sum = format!("crc32:{:08x}", crc32fast::hash(&std::fs::read(chunk).unwrap()));
+    let index = dataset.join("meta/episodes.jsonl");
+    let text = std::fs::read_to_string(&index).unwrap();
+    let lines: Vec<String> = text
+        .lines()
+        .map(|line| {
+            let mut record: serde_json::Value = serde_json::from_str(line).unwrap();
+            if record["episode_index"] == episode {
+                record["checksum"] = sum.clone().into();
+            }
+            serde_json::to_string(&record).unwrap()
+        })
+        .collect();
+    std::fs::write(index, lines.join("\n") + "\n").unwrap();
 }
 
 #[test]
@@ -220,10 +240,11 @@ fn train_skips_truncated_and_non_finite_episodes_with_a_warning() {
     let bytes = std::fs::read(chunk(1)).unwrap();
     std::fs::write(chunk(1), &bytes[..bytes.len() / 2]).unwrap();
     overwrite_lidar(&chunk(2), f32::NAN);
+    reseal(&fx.data(), 2);
     let log = Log::default();
     let trained = train(&TrainSpec { epochs: 1, batch: 8, ..fx.train("p.safetensors") }, &log).unwrap();
     let log = log.text();
-    assert!(log.contains("warning") && log.contains("chunk-000001.safetensors"), "{log}");
+    assert!(log.contains("warning") && log.contains("chunk-000001.safetensors") && log.contains("damaged"), "{log}");
     assert!(log.contains("skipping episode 2") && log.contains("chunk-000002.safetensors"), "{log}");
     let p = trained.provenance;
     assert_eq!((p["dataset_episodes"].as_str(), p["dataset_episodes_skipped"].as_str()), ("2", "2"));
@@ -322,4 +343,19 @@ fn noisy_demonstrations_learn_the_experts_labels() {
     collect(&spec, &Silent).unwrap();
     let info = std::fs::read_to_string(data.join("meta/info.json")).unwrap();
     assert!(info.contains("expert_action"), "{info}");
+}
+
+#[test]
+fn the_same_dataset_twice_and_a_second_writer_are_refused() {
+    let fx = Fixture::new(1);
+    let spelled = fx.dir.path().join("x/../demos");
+    std::fs::create_dir_all(fx.dir.path().join("x")).unwrap();
+    let twice = TrainSpec { data: vec![fx.data(), spelled], ..fx.train("p.safetensors") };
+    let err = train(&twice, &Silent).unwrap_err().to_string();
+    assert!(err.contains("named twice"), "{err}");
+    // A checkpoint another training is writing is refused, not raced.
+    let out = fx.path("locked.safetensors");
+    let _held = cavenav_policy::CheckpointLock::acquire(&out).unwrap();
+    let err = train(&TrainSpec { epochs: 1, ..fx.train("locked.safetensors") }, &Silent).unwrap_err().to_string();
+    assert!(err.contains("locked.safetensors"), "{err}");
 }

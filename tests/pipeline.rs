@@ -121,3 +121,31 @@ fn a_dagger_round_trains_as_a_fresh_train_run_would() {
     let (a, b) = (std::fs::read(out.join("dagger-round2.safetensors")).unwrap(), std::fs::read(&fresh.out).unwrap());
     assert!(a == b, "round 2 of the pipeline and a fresh `train` on the same data differ");
 }
+
+#[test]
+fn the_pipeline_removes_only_its_own_datasets() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    // A folder a person made, with files of theirs where the datasets go: nothing is deleted,
+    // and the run stops before any work.
+    std::fs::create_dir_all(out.join("data/demos")).unwrap();
+    std::fs::write(out.join("data/notes.txt"), "mine").unwrap();
+    std::fs::write(out.join("data/demos/keep.txt"), "mine").unwrap();
+    let err = pipeline(&PipelineSpec { dagger_rounds: 0, ..tiny(dir.path(), &out) }, &Silent).unwrap_err().to_string();
+    assert!(err.contains("no pipeline run made it"), "{err}");
+    assert!(out.join("data/notes.txt").is_file() && out.join("data/demos/keep.txt").is_file());
+    // A run in a fresh folder, then again: the second replaces the datasets it made and
+    // leaves every other file alone.
+    let fresh = dir.path().join("fresh");
+    let spec = PipelineSpec { dagger_rounds: 0, select_episodes: 0, episodes: 1, ..tiny(dir.path(), &fresh) };
+    pipeline(&spec, &Silent).unwrap();
+    std::fs::write(fresh.join("data/notes.txt"), "mine").unwrap();
+    pipeline(&spec, &Silent).unwrap();
+    assert!(fresh.join("data/notes.txt").is_file());
+    assert_eq!(common::episodes(&fresh.join("data/demos")), 2, "the demonstrations were replaced, not appended");
+    // Every setting is checked before anything is written.
+    let unchecked = dir.path().join("unchecked");
+    let bad = PipelineSpec { suites: vec!["moon".into()], ..tiny(dir.path(), &unchecked) };
+    assert!(pipeline(&bad, &Silent).unwrap_err().to_string().contains("moon"));
+    assert!(!unchecked.exists(), "nothing was written");
+}

@@ -145,3 +145,73 @@ fn report_dir_has_table_2_and_both_plots() {
         assert!(svg.contains("test1") && svg.contains("random"), "{plot} lacks a suite name");
     }
 }
+
+#[test]
+fn edited_reports_are_refused_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = eval(dir.path(), "r.json", None, 0);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    type Edit = fn(&mut serde_json::Value);
+    let edits: [(&str, Edit); 4] = [
+        ("success", |j| j["suites"][0]["success_rate"] = 7.5.into()),
+        ("beyond the step limit", |j| j["suites"][0]["results"][0]["steps"] = 1_000_000.into()),
+        ("listed twice", |j| {
+            let first = j["suites"][0]["results"][0].clone();
+            j["suites"][0]["results"][1] = first;
+        }),
+        ("beyond the run", |j| j["suites"][0]["results"][0]["episode"] = 99.into()),
+    ];
+    for (needle, edit) in edits {
+        let mut edited = json.clone();
+        edit(&mut edited);
+        let file = dir.path().join("edited.json");
+        std::fs::write(&file, serde_json::to_string(&edited).unwrap()).unwrap();
+        let err = EvalReport::read_json(&file).unwrap_err().to_string();
+        assert!(err.contains("edited.json") && err.contains(needle), "{needle}: {err}");
+    }
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+        /// Any bytes, and any valid report with bytes overwritten, load or give an error that
+        /// names the file; never a panic.
+        #[test]
+        fn report_files_never_panic(garbage in proptest::collection::vec(any::<u8>(), 0..512), at in 0usize..4096, byte in any::<u8>()) {
+            let dir = tempfile::tempdir().unwrap();
+            let file = dir.path().join("report.json");
+            std::fs::write(&file, &garbage).unwrap();
+            if let Err(e) = EvalReport::read_json(&file) {
+                prop_assert!(e.to_string().contains("report.json"), "{}", e);
+            }
+            let mut valid = run_once().into_bytes();
+            let at = at % valid.len();
+            valid[at] = byte;
+            std::fs::write(&file, &valid).unwrap();
+            if let Err(e) = EvalReport::read_json(&file) {
+                prop_assert!(e.to_string().contains("report.json"), "{}", e);
+            }
+        }
+    }
+
+    /// One small report's JSON, computed once.
+    fn run_once() -> String {
+        static JSON: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+        JSON.get_or_init(|| {
+            let spec = EvalSpec {
+                driver: DriverChoice::Oracle,
+                suites: vec!["test1".into()],
+                episodes: 3,
+                envs: 3,
+                ..EvalSpec::default()
+            };
+            evaluate(&spec, &Silent).unwrap().to_json()
+        })
+        .clone()
+    }
+}

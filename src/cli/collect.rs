@@ -26,11 +26,11 @@ pub struct CollectArgs {
     #[arg(long, value_delimiter = ',', default_value = "random", value_name = "SUITE,...")]
     pub suite: Vec<String>,
     /// Episodes per suite.
-    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=MAX_EPISODES))]
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=MAX_EPISODES), allow_negative_numbers = true)]
     pub episodes: u64,
     /// Master seed of the episodes. The default (1000) differs from `eval`'s (0), so that a
     /// policy is evaluated on episodes it was not trained on.
-    #[arg(long, default_value_t = DEFAULT_COLLECT_SEED)]
+    #[arg(long, default_value_t = DEFAULT_COLLECT_SEED, allow_negative_numbers = true)]
     pub seed: u64,
     #[command(flatten)]
     pub envs: Envs,
@@ -40,7 +40,7 @@ pub struct CollectArgs {
     /// actions (about half of it is the share of random ticks). With noise, the dataset gets
     /// the expert's label of every frame, which training learns (recovery from the states the
     /// noise leads to). 0: none.
-    #[arg(long, default_value_t = 0.0, value_name = "RATE")]
+    #[arg(long, default_value_t = 0.0, value_name = "RATE", allow_negative_numbers = true)]
     pub noise: f32,
     /// Dataset directory: created, or continued when it holds a dataset.
     #[arg(long, value_name = "DIR")]

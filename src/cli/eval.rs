@@ -34,7 +34,7 @@ pub struct EvalArgs {
     pub report: Option<PathBuf>,
     /// Run only shard I of N: the episodes whose index % N == I (of every suite), for a job
     /// array; `cavenav report merge` joins the N reports into the whole run's.
-    #[arg(long, value_name = "I/N")]
+    #[arg(long, value_name = "I/N", allow_hyphen_values = true)]
     pub shard: Option<Shard>,
 }
 

@@ -30,7 +30,7 @@ pub struct Setup {
 #[derive(Args, Debug, Clone, Copy)]
 pub struct Envs {
     /// Environments simulated side by side, 1 to 65536 (results do not depend on it).
-    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=MAX_ENVS as i64))]
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=MAX_ENVS as i64), allow_negative_numbers = true)]
     pub envs: u32,
 }
 
@@ -41,10 +41,10 @@ pub struct EvalEpisodes {
     #[arg(long, value_delimiter = ',', default_value = "test1,test2,test3,random,caves", value_name = "SUITE,...")]
     pub suite: Vec<String>,
     /// Episodes per suite.
-    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=MAX_EPISODES))]
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=MAX_EPISODES), allow_negative_numbers = true)]
     pub episodes: u64,
     /// Master seed of the episodes.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
 }
 

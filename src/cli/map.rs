@@ -1,4 +1,4 @@
-//! `cavenav map`: generate a map and write it.
+//! `cavenav map`: generate a map, or convert a map file, and write it as text or PNG.
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -10,12 +10,15 @@ use cavenav_runs::assets;
 #[derive(Args, Debug)]
 pub struct MapArgs {
     /// Generator: winding (the paper's) or caves.
-    #[arg(long, default_value = "winding")]
+    #[arg(long, default_value = "winding", conflicts_with = "from")]
     pub generator: String,
-    /// Seed of the map.
-    #[arg(long, default_value_t = 0)]
+    /// Seed of the map (and of its goal, with `--goal`).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
-    /// Also place a goal, drawn from the seed as in an episode.
+    /// Convert this map file (`.txt` or `.png`) instead of generating one.
+    #[arg(long, value_name = "FILE")]
+    pub from: Option<PathBuf>,
+    /// Also place a goal, drawn from the seed as in an episode (on a converted map without one).
     #[arg(long)]
     pub goal: bool,
     /// Preset: a built-in name (paper) or a TOML file.
@@ -29,9 +32,14 @@ pub struct MapArgs {
 /// Runs `cavenav map`.
 pub fn run(args: MapArgs) -> Result<()> {
     let preset = assets::load_preset(&args.preset)?;
-    let generator: cavenav_world::Generator = args.generator.parse()?;
-    let mut map = generator.generate(&preset, args.seed)?;
-    if args.goal {
+    let mut map = match &args.from {
+        Some(path) => cavenav_world::load_map(path)?,
+        None => {
+            let generator: cavenav_world::Generator = args.generator.parse()?;
+            generator.generate(&preset, args.seed)?
+        }
+    };
+    if args.goal && map.goal().is_none() {
         cavenav_world::place_goal(&mut map, args.seed, preset.agent.radius)?;
     }
     cavenav_world::save_map(&map, &args.out).with_context(|| format!("cannot write map {}", args.out.display()))?;

@@ -22,7 +22,7 @@ pub use flags::Bars;
 #[command(name = "cavenav", version, about, propagate_version = true)]
 pub struct Cli {
     /// Worker threads, 1 to 1024 (default: all cores). Results do not depend on it.
-    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=1024))]
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=1024), allow_negative_numbers = true)]
     pub threads: Option<u16>,
     /// Log more (-v info, -vv debug); RUST_LOG overrides.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]

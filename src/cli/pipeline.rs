@@ -24,48 +24,48 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "random=200,caves=50,approach=300", value_name = "SUITE=N,...")]
     pub demos: Counts,
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
-    #[arg(long, default_value_t = 0.2, value_name = "RATE")]
+    #[arg(long, default_value_t = 0.2, value_name = "RATE", allow_negative_numbers = true)]
     pub noise: f32,
     /// Network: `fast` (stride-2 convolutions, previous action as input), `paper` (the
     /// authors' network: about 13x slower), or a ModelConfig file.
     #[arg(long, default_value = "fast", value_name = "NAME|FILE")]
     pub model_config: String,
     /// Behaviour-cloning epochs (DAgger's rounds train on the same demonstrations again).
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000), allow_negative_numbers = true)]
     pub epochs: u32,
     /// Samples per SGD step.
-    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..=65_536))]
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..=65_536), allow_negative_numbers = true)]
     pub batch: u32,
     /// SGD learning rate.
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     pub lr: f32,
     /// How the learning rate moves over each training run: BC's, and each DAgger round's
     /// fine-tuning (`cavenav train --lr-schedule`).
     #[arg(long, value_enum, default_value_t = LrScheduleArg::Constant)]
     pub lr_schedule: LrScheduleArg,
     /// DAgger rounds after behaviour cloning (0: none; `dagger.safetensors` is then the BC net).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=1_000))]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=1_000), allow_negative_numbers = true)]
     pub dagger_rounds: u32,
     /// Policy rollouts of each DAgger round: `suite=episodes`, comma-separated (with `caves=30`
     /// instead of 20, DAgger reached 95% in caves but 93.5% on test3, not 85.5 and 95.5%).
     #[arg(long, default_value = "random=90,caves=20,approach=60", value_name = "SUITE=N,...")]
     pub rollouts: Counts,
     /// Fine-tuning epochs after each DAgger round.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100_000), allow_negative_numbers = true)]
     pub dagger_epochs: u32,
     /// Frames of each fine-tuning epoch, drawn afresh from all data, demonstrations and every
     /// round's rollouts (`cavenav train --epoch-samples`; 0: all of them). With 4 BC epochs,
     /// 200,000 saved 194 s of training, but DAgger fell from 94 and 86.5% to 91 and 78% on
     /// test3 and in caves.
-    #[arg(long, default_value_t = 0, value_name = "N")]
+    #[arg(long, default_value_t = 0, value_name = "N", allow_negative_numbers = true)]
     pub dagger_samples: usize,
     /// SGD learning rate of DAgger's fine-tuning (each round starts from the last network).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     pub dagger_lr: f32,
     /// Validation episodes per rollout suite on which every DAgger round's network is scored;
     /// the best one becomes `dagger.safetensors` (0: keep the last round; 100 costs about a
     /// minute per round here, caves episodes being long).
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1_000_000), allow_negative_numbers = true)]
     pub select_episodes: u64,
     /// The evaluation's suites, episodes and seed (the seed also seeds the weights and shuffles).
     #[command(flatten)]

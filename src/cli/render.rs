@@ -14,7 +14,7 @@ pub struct RenderArgs {
     #[arg(long, conflicts_with = "map", required_unless_present = "map")]
     pub suite: Option<String>,
     /// Index of the episode within the suite (as in `cavenav eval`).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub episode: u64,
     /// A map file to run instead of a suite (its goal, or one drawn from the seed).
     #[arg(long, value_name = "FILE")]
@@ -28,21 +28,21 @@ pub struct RenderArgs {
     #[command(flatten)]
     pub reflexes: ReflexFlags,
     /// Frames to dump at most (the episode may end sooner).
-    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..=10_000_000))]
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..=10_000_000), allow_negative_numbers = true)]
     pub steps: u32,
     /// Dump every N-th frame.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..), allow_negative_numbers = true)]
     pub every: u32,
     /// Master seed (as in `cavenav eval`).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
     #[command(flatten)]
     pub setup: Setup,
     /// Camera image scale (nearest neighbour), 1 to 64.
-    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64))]
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64), allow_negative_numbers = true)]
     pub scale: u32,
     /// Pixels per cell of the top-down view, 1 to 64.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64))]
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64), allow_negative_numbers = true)]
     pub cell_px: u32,
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]

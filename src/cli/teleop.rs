@@ -53,16 +53,16 @@ pub struct TeleopArgs {
     #[arg(long, default_value = "paper")]
     pub preset: String,
     /// Master seed of the episodes (as in `cavenav collect`).
-    #[arg(long, default_value_t = DEFAULT_COLLECT_SEED)]
+    #[arg(long, default_value_t = DEFAULT_COLLECT_SEED, allow_negative_numbers = true)]
     pub seed: u64,
     /// Stop after this many episodes (default: when you quit; required with --driver).
     #[arg(long)]
     pub episodes: Option<u64>,
     /// Seed of the fresh weights and of the training shuffles.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub train_seed: u64,
     /// Learning rate of the training control (the paper: 0.01, SGD, batch 1).
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub lr: f32,
     /// Run without a window (also the case when there is no display).
     #[arg(long)]
@@ -136,22 +136,10 @@ fn suite_arg(args: &TeleopArgs) -> Result<String> {
     }
 }
 
-/// The suite of a session: a map file is loaded (and must host an episode), a name resolved.
+/// The suite of a session: a suite name, or a map file (loaded and checked).
 fn resolve(settings: &TraceSession, preset: &Preset) -> Result<Suite> {
     let path = Path::new(&settings.suite);
-    if path.extension().is_some() {
-        ensure!(path.is_file(), "map {}: no such file", path.display());
-        let map = cavenav_world::load_map(path).with_context(|| format!("cannot load map {}", path.display()))?;
-        let suite = Suite {
-            name: settings.suite.clone(),
-            source: cavenav_world::MapSource::Fixed(map),
-            max_steps: preset.episode.max_steps,
-        };
-        suite
-            .setup(preset, settings.seed, 0)
-            .with_context(|| format!("map {} cannot host an episode", path.display()))?;
-        return Ok(suite);
-    }
+    ensure!(path.extension().is_none() || path.is_file(), "map {}: no such file", path.display());
     Ok(suites::resolve_suite(&settings.suite, preset)?)
 }
 

@@ -42,17 +42,17 @@ pub struct TrainArgs {
     #[arg(long, value_name = "FILE")]
     pub init: Option<PathBuf>,
     /// Passes over the training set.
-    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000), allow_negative_numbers = true)]
     pub epochs: u32,
     /// Frames of each epoch: the first N of that epoch's shuffle of the training set, so
     /// that every epoch draws a fresh sample (default: all of them).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), allow_negative_numbers = true)]
     pub epoch_samples: Option<u64>,
     /// Samples per SGD step (the paper: 1).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65_536))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65_536), allow_negative_numbers = true)]
     pub batch: u32,
     /// SGD learning rate (the paper: 0.01).
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub lr: f32,
     /// How the learning rate moves over the run's steps (the paper: constant).
     #[arg(long, value_enum, default_value_t = LrScheduleArg::Constant)]
@@ -62,10 +62,10 @@ pub struct TrainArgs {
     #[arg(long, value_name = "F,L,R", value_delimiter = ',')]
     pub class_weights: Vec<f32>,
     /// Seed of the initial weights, the validation split and the shuffles.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
     /// Share of the EPISODES held out for validation, in [0, 1).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub val: f64,
     /// Checkpoint to write (safetensors); `FILE` with extension `.svg` gets the loss curve and
     /// `.metrics.json` the per-epoch metrics.

@@ -8,6 +8,7 @@
 mod components;
 mod drivers;
 mod features;
+mod files;
 mod map;
 mod messages;
 mod plugin;
@@ -19,6 +20,7 @@ mod settings;
 pub use components::*;
 pub use drivers::{set_driver, Driver, DriverAppExt, DriverEntry, Drivers, SensorReadback, UnknownDriver};
 pub use features::*;
+pub use files::{read_capped, read_capped_to_string};
 pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};

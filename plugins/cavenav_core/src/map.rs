@@ -71,7 +71,7 @@ impl CaveMap {
         Self {
             width,
             height,
-            cells: vec![fill; (width * height) as usize],
+            cells: vec![fill; width as usize * height as usize],
             start: Vec2::new(width as f32 / 2.0, height as f32 / 2.0),
             start_heading_deg: -90.0,
         }
@@ -115,7 +115,7 @@ impl CaveMap {
     #[inline]
     pub fn set(&mut self, x: u32, y: u32, cell: Cell) {
         assert!(x < self.width && y < self.height, "cell ({x}, {y}) outside the map");
-        self.cells[(y * self.width + x) as usize] = cell;
+        self.cells[y as usize * self.width as usize + x as usize] = cell;
     }
 
     /// Coordinates of every free cell, in row-major order.

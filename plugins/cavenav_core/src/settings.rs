@@ -8,6 +8,22 @@ use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Largest preset file read, in bytes (a preset is a few kB of TOML).
+pub const MAX_PRESET_BYTES: u64 = 1 << 20;
+/// Largest map width or height a preset may ask for, in cells (also the map files' limit).
+pub const MAX_WORLD_SIDE: u32 = 4096;
+/// Largest step limit of an episode (`episode.max_steps`, `caves.max_steps`): 50 times the
+/// paper's 2000, over 80 minutes at 20 Hz. A recorded episode keeps every frame in memory.
+pub const MAX_EPISODE_STEPS: u32 = 100_000;
+/// Largest `episode.oscillation_window` (the judge keeps that many recent actions).
+pub const MAX_OSCILLATION_WINDOW: u32 = 1000;
+/// Largest `caves.smoothing` (passes over the whole map).
+pub const MAX_SMOOTHING_PASSES: u32 = 64;
+/// Largest width or radius, in cells, that a generator carves or clears around one cell
+/// (`winding.half_width`, `caves.tunnel_width`, `caves.start_clearance`): its cost grows with the
+/// square of it, for every carved cell.
+pub const MAX_CARVE_CELLS: u32 = 32;
+
 /// A preset could not be read or makes no sense.
 #[derive(Debug, thiserror::Error)]
 pub enum SettingsError {
@@ -118,9 +134,9 @@ pub struct SensorSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorldSettings {
-    /// Columns (the authors: 80).
+    /// Columns (the authors: 80; 16..=[`MAX_WORLD_SIDE`]).
     pub width: u32,
-    /// Rows (the authors: 60).
+    /// Rows (the authors: 60; 16..=[`MAX_WORLD_SIDE`]).
     pub height: u32,
 }
 
@@ -136,7 +152,8 @@ impl Default for WorldSettings {
 pub struct WindingSettings {
     /// Distance between walk nodes, in cells (the authors: 11; 9..=20 allowed).
     pub hallway_length: u32,
-    /// Every carved cell clears a square of this half-width (the authors: 4, so corridors 9 wide).
+    /// Every carved cell clears a square of this half-width (the authors: 4, so corridors 9 wide;
+    /// 1..=[`MAX_CARVE_CELLS`]).
     pub half_width: u32,
     /// Nodes stay within `[margin, width - margin) x [margin, height - margin)` (the authors: 5).
     pub margin: u32,
@@ -154,15 +171,16 @@ impl Default for WindingSettings {
 pub struct CavesSettings {
     /// Probability that a cell starts as wall.
     pub fill: f32,
-    /// Smoothing passes of the 4-5 rule.
+    /// Smoothing passes of the 4-5 rule (at most [`MAX_SMOOTHING_PASSES`]).
     pub smoothing: u32,
-    /// Width of the tunnels that join separate regions, in cells.
+    /// Width of the tunnels that join separate regions, in cells (1..=[`MAX_CARVE_CELLS`]).
     pub tunnel_width: u32,
-    /// Free regions smaller than this many cells are filled in.
+    /// Free regions smaller than this many cells are filled in (at most the map's cells).
     pub min_region: u32,
-    /// Cells of clearance walls keep from the agent's start.
+    /// Cells of clearance walls keep from the agent's start (at most [`MAX_CARVE_CELLS`]).
     pub start_clearance: u32,
-    /// Step limit of an episode on a cave map (an explorer must search, so more than winding).
+    /// Step limit of an episode on a cave map (an explorer must search, so more than winding;
+    /// 1..=[`MAX_EPISODE_STEPS`]).
     pub max_steps: u32,
     /// How the scripted expert explores caves (overrides `expert.explore` on this suite).
     pub expert_explore: Explore,
@@ -204,7 +222,7 @@ impl Default for AgentSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LidarSettings {
-    /// Number of rays (the authors: 20).
+    /// Number of rays (the authors: 20; 1..=1024).
     pub rays: u32,
     /// Angle from the leftmost to the rightmost ray, in degrees (the authors: 180).
     pub fov_deg: f32,
@@ -220,22 +238,28 @@ impl Default for LidarSettings {
     }
 }
 
-/// The ray-cast first-person camera.
+/// The ray-cast first-person camera. The authors' integer conventions are not options: the shade
+/// and the background truncate toward zero, a ray that hits nothing draws a black slice at the
+/// max range, and slice heights round half to even, in `f64` on these values as the decimals
+/// written (12.4, not the nearest `f32`); `cavenav_sensors`' camera module has the exact image.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraSettings {
-    /// Image width: one ray per column (the authors: 64).
+    /// Image width: one ray per column (the authors: 64; 1..=1024).
     pub width: u32,
-    /// Image height (the authors: 64).
+    /// Image height (the authors: 64; 2..=1024).
     pub height: u32,
     /// Horizontal field of view in degrees (the authors: 120).
     pub fov_deg: f32,
-    /// Max range of the camera rays, in cells (the authors: 12.4).
+    /// Max range of the camera rays, in cells (the authors: 12.4). A slice's grey is
+    /// `trunc(255 - 255 * d / max_range)`; a ray that hits nothing is a black slice at this
+    /// distance.
     pub max_range: f32,
-    /// Wall slice height in rows is `wall_scale / perpendicular distance in cells`
-    /// (the authors: 868 / distance in px, so 86.8).
+    /// Wall slice height in rows is `wall_scale / perpendicular distance in cells`, rounded half
+    /// to even to an even number of rows (the authors: 868 / distance in px, so 86.8).
     pub wall_scale: f32,
-    /// Grey value of the background at the top and bottom rows (the authors: 100).
+    /// Grey value of the background at the top and bottom rows (the authors: 100), falling
+    /// linearly, truncated toward zero.
     pub background_edge: f32,
     /// Rows over which the background fades to black (the authors: 28).
     pub background_rows: u32,
@@ -259,9 +283,10 @@ impl Default for CameraSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EpisodeSettings {
-    /// Step limit on winding and fixed maps (the authors: 2000).
+    /// Step limit on winding and fixed maps (the authors: 2000; 1..=[`MAX_EPISODE_STEPS`]).
     pub max_steps: u32,
-    /// A timeout counts as oscillating when the last this-many actions alternate left/right.
+    /// A timeout counts as oscillating when the last this-many actions alternate left/right
+    /// (2..=[`MAX_OSCILLATION_WINDOW`]).
     pub oscillation_window: u32,
     /// Simulation rate of interactive sessions, ticks per second (the authors: 20).
     pub tick_hz: f32,
@@ -405,7 +430,8 @@ impl Preset {
     /// Reads and checks a preset file.
     pub fn load(path: &Path) -> Result<Self, SettingsError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Io { path: shown.clone(), source })?;
+        let text = crate::read_capped_to_string(path, MAX_PRESET_BYTES)
+            .map_err(|source| SettingsError::Io { path: shown.clone(), source })?;
         let mut preset = Self::from_toml(&text, &shown)?;
         if preset.name.is_empty() {
             preset.name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
@@ -413,26 +439,28 @@ impl Preset {
         Ok(preset)
     }
 
-    /// Checks every value against its range.
+    /// Checks every value against its range. Every count and size has an upper bound (the
+    /// `MAX_*` constants of this module; 1024 LiDAR rays, camera columns and rows), so no preset
+    /// makes a run allocate without bound or loop for ever; the error names the key.
     pub fn validate(&self, path: &str) -> Result<(), SettingsError> {
         let bad = |key: &'static str, value: String, why: &'static str| {
             Err(SettingsError::Invalid { path: path.into(), key, value, why })
         };
         let w = &self.world;
-        if !(16..=4096).contains(&w.width) {
+        if !(16..=MAX_WORLD_SIDE).contains(&w.width) {
             return bad("world.width", w.width.to_string(), "must be 16..=4096");
         }
-        if !(16..=4096).contains(&w.height) {
+        if !(16..=MAX_WORLD_SIDE).contains(&w.height) {
             return bad("world.height", w.height.to_string(), "must be 16..=4096");
         }
         let wi = &self.winding;
         if !(3..=64).contains(&wi.hallway_length) {
             return bad("winding.hallway_length", wi.hallway_length.to_string(), "must be 3..=64");
         }
-        if wi.half_width == 0 {
-            return bad("winding.half_width", wi.half_width.to_string(), "must be at least 1");
+        if !(1..=MAX_CARVE_CELLS).contains(&wi.half_width) {
+            return bad("winding.half_width", wi.half_width.to_string(), "must be 1..=32");
         }
-        if wi.margin <= wi.half_width || wi.margin * 2 + 1 >= w.width.min(w.height) {
+        if wi.margin <= wi.half_width || u64::from(wi.margin) * 2 + 1 >= u64::from(w.width.min(w.height)) {
             return bad(
                 "winding.margin",
                 wi.margin.to_string(),
@@ -443,11 +471,20 @@ impl Preset {
         if !(0.0..1.0).contains(&c.fill) {
             return bad("caves.fill", c.fill.to_string(), "must be in [0, 1)");
         }
-        if c.tunnel_width == 0 {
-            return bad("caves.tunnel_width", "0".into(), "must be at least 1");
+        if c.smoothing > MAX_SMOOTHING_PASSES {
+            return bad("caves.smoothing", c.smoothing.to_string(), "must be 0..=64");
         }
-        if c.max_steps == 0 {
-            return bad("caves.max_steps", "0".into(), "must be at least 1");
+        if !(1..=MAX_CARVE_CELLS).contains(&c.tunnel_width) {
+            return bad("caves.tunnel_width", c.tunnel_width.to_string(), "must be 1..=32");
+        }
+        if u64::from(c.min_region) > u64::from(w.width) * u64::from(w.height) {
+            return bad("caves.min_region", c.min_region.to_string(), "must be at most width x height");
+        }
+        if c.start_clearance > MAX_CARVE_CELLS {
+            return bad("caves.start_clearance", c.start_clearance.to_string(), "must be 0..=32");
+        }
+        if !(1..=MAX_EPISODE_STEPS).contains(&c.max_steps) {
+            return bad("caves.max_steps", c.max_steps.to_string(), "must be 1..=100000");
         }
         let a = &self.agent;
         if !(a.forward_step > 0.0 && a.forward_step < 1.0) {
@@ -496,11 +533,11 @@ impl Preset {
             return bad("camera.background_rows", cam.background_rows.to_string(), "must be 1..=height/2");
         }
         let e = &self.episode;
-        if e.max_steps == 0 {
-            return bad("episode.max_steps", "0".into(), "must be at least 1");
+        if !(1..=MAX_EPISODE_STEPS).contains(&e.max_steps) {
+            return bad("episode.max_steps", e.max_steps.to_string(), "must be 1..=100000");
         }
-        if e.oscillation_window < 2 {
-            return bad("episode.oscillation_window", e.oscillation_window.to_string(), "must be at least 2");
+        if !(2..=MAX_OSCILLATION_WINDOW).contains(&e.oscillation_window) {
+            return bad("episode.oscillation_window", e.oscillation_window.to_string(), "must be 2..=1000");
         }
         if !(e.tick_hz > 0.0 && e.tick_hz <= 1000.0) {
             return bad("episode.tick_hz", e.tick_hz.to_string(), "must be in (0, 1000]");
@@ -575,6 +612,41 @@ mod tests {
         let err = Preset::from_toml("[lidar]\nrays = 20\nbogus = 1\n", "x.toml").unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("x.toml") && msg.contains("bogus"), "{msg}");
+    }
+
+    #[test]
+    fn counts_and_sizes_are_bounded() {
+        for (toml, key) in [
+            ("[world]\nwidth = 100000\n", "world.width"),
+            ("[winding]\nhalf_width = 1000\nmargin = 1001\n", "winding.half_width"),
+            ("[winding]\nmargin = 2147483648\n", "winding.margin"),
+            ("[caves]\nsmoothing = 4000000000\n", "caves.smoothing"),
+            ("[caves]\ntunnel_width = 100000\n", "caves.tunnel_width"),
+            ("[caves]\nstart_clearance = 4000000000\n", "caves.start_clearance"),
+            ("[caves]\nmin_region = 4000000000\n", "caves.min_region"),
+            ("[caves]\nmax_steps = 4000000000\n", "caves.max_steps"),
+            ("[episode]\nmax_steps = 100001\n", "episode.max_steps"),
+            ("[episode]\noscillation_window = 4000000000\n", "episode.oscillation_window"),
+            ("[lidar]\nrays = 4000000000\n", "lidar.rays"),
+            ("[camera]\nwidth = 4000000000\n", "camera.width"),
+        ] {
+            let err = Preset::from_toml(toml, "big.toml").unwrap_err().to_string();
+            assert!(err.contains("big.toml") && err.contains(key), "{toml}: {err}");
+        }
+        let limits = format!("[episode]\nmax_steps = {MAX_EPISODE_STEPS}\n[caves]\nmax_steps = {MAX_EPISODE_STEPS}\n");
+        Preset::from_toml(&limits, "ok.toml").expect("the limits themselves are allowed");
+    }
+
+    #[test]
+    fn a_huge_preset_file_is_refused_before_it_is_read() {
+        let dir = std::env::temp_dir().join(format!("cavenav-core-preset-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("huge.toml");
+        let file = std::fs::File::create(&path).unwrap();
+        file.set_len(MAX_PRESET_BYTES + 1).unwrap();
+        let err = Preset::load(&path).unwrap_err().to_string();
+        assert!(err.contains("huge.toml") && err.contains("at most"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

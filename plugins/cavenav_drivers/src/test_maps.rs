@@ -102,6 +102,7 @@ pub fn caves(seed: u64) -> CaveMap {
 fn generated(generator: cavenav_world::Generator, seed: u64) -> CaveMap {
     let suite = cavenav_world::Suite {
         name: "test".into(),
+        seed_name: None,
         source: cavenav_world::MapSource::Generated(generator),
         max_steps: 2000,
     };

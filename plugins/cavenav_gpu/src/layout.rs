@@ -83,10 +83,12 @@ pub(crate) struct PassParams {
     pub cam_words: u32,
     pub lidar_max_range: f32,
     pub cam_max_range: f32,
-    pub wall_scale: f32,
     pub lidar_table: u32,
     pub cam_table: u32,
     pub bg_table: u32,
+    pub shade_table: u32,
+    pub miss_table: u32,
+    pub half_table: u32,
 }
 
 impl PassParams {
@@ -103,12 +105,12 @@ impl PassParams {
             self.cam_words,
             self.lidar_max_range.to_bits(),
             self.cam_max_range.to_bits(),
-            self.wall_scale.to_bits(),
             self.lidar_table,
             self.cam_table,
             self.bg_table,
-            0,
-            0,
+            self.shade_table,
+            self.miss_table,
+            self.half_table,
         ]
     }
 }
@@ -128,10 +130,14 @@ pub(crate) fn dispatch_grid(groups: u32, per_dim: u32) -> (u32, u32) {
 pub(crate) struct SensorLayout {
     pub lidar: Option<LidarScanner>,
     pub camera: Option<CameraRenderer>,
-    /// LiDAR offsets, then camera offsets (2 words each), then background rows.
+    /// LiDAR offsets, then camera offsets (2 words each), background rows, shade steps, miss
+    /// half heights and half-height steps (the renderer's tables, in that order).
     pub tables: Vec<u32>,
     pub cam_table: u32,
     pub bg_table: u32,
+    pub shade_table: u32,
+    pub miss_table: u32,
+    pub half_table: u32,
 }
 
 impl SensorLayout {
@@ -167,13 +173,21 @@ impl SensorLayout {
             push_offsets(&mut tables, c.column_offsets());
         }
         let bg_table = tables.len() as u32;
+        let (mut shade_table, mut miss_table, mut half_table) = (bg_table, bg_table, bg_table);
         if let Some(c) = camera {
             tables.extend(c.background_column().iter().map(|v| u32::from(*v)));
+            shade_table = tables.len() as u32;
+            tables.extend(c.shade_steps().iter().map(|s| s.to_bits()));
+            miss_table = tables.len() as u32;
+            tables.extend_from_slice(c.miss_halves());
+            half_table = tables.len() as u32;
+            tables.extend(c.half_steps().iter().map(|s| s.to_bits()));
         }
         if tables.is_empty() {
             tables.push(0);
         }
-        Ok(Self { lidar: lidar.cloned(), camera: camera.cloned(), tables, cam_table, bg_table })
+        let camera = camera.cloned();
+        Ok(Self { lidar: lidar.cloned(), camera, tables, cam_table, bg_table, shade_table, miss_table, half_table })
     }
 
     /// LiDAR rays per agent (0 without a LiDAR).
@@ -210,10 +224,12 @@ impl SensorLayout {
             cam_words: if camera { self.cam_words() } else { 0 },
             lidar_max_range: self.lidar.as_ref().map_or(0.0, |l| l.settings().max_range),
             cam_max_range: self.camera.as_ref().map_or(0.0, |c| c.settings().max_range),
-            wall_scale: self.camera.as_ref().map_or(0.0, |c| c.settings().wall_scale),
             lidar_table: 0,
             cam_table: self.cam_table,
             bg_table: self.bg_table,
+            shade_table: self.shade_table,
+            miss_table: self.miss_table,
+            half_table: self.half_table,
         }
     }
 }
@@ -305,10 +321,14 @@ mod tests {
         let camera = CameraRenderer::new(&CameraSettings::default()).unwrap();
         let l = SensorLayout::new(Some(&lidar), Some(&camera)).unwrap();
         assert_eq!((l.cam_table, l.bg_table), (40, 40 + 128));
-        assert_eq!(l.tables.len(), 40 + 128 + 64);
+        assert_eq!((l.shade_table, l.miss_table, l.half_table), (232, 232 + 255, 232 + 255 + 64));
+        assert_eq!(l.tables.len(), 40 + 128 + 64 + 255 + 64 + 64 * 32);
         assert_eq!(l.tables[2], lidar.offsets()[1].x.to_bits());
         assert_eq!(l.tables[40 + 127], camera.column_offsets()[63].y.to_bits());
         assert_eq!(l.tables[40 + 128], u32::from(camera.background_column()[0]));
+        assert_eq!(l.tables[232 + 254], camera.shade_steps()[254].to_bits());
+        assert_eq!(l.tables[232 + 255 + 63], camera.miss_halves()[63]);
+        assert_eq!(*l.tables.last().unwrap(), camera.half_steps()[64 * 32 - 1].to_bits());
         assert_eq!((l.rays(), l.image_size(), l.cam_words()), (20, (64, 64), 3072));
         // Without a camera the pass renders none.
         let only_lidar = SensorLayout::new(Some(&lidar), None).unwrap();

@@ -149,8 +149,8 @@ fn divide(@builtin(global_invocation_id) g: vec3<u32>) {
 }
 ";
 
-    /// `n` pairs `(a, b)` over the ranges the caster divides in: `1 / |d|` for ray components,
-    /// `d / max_range` and `wall_scale / p` for the camera, plus random normal floats.
+    /// `n` pairs `(a, b)`: `1 / |d|` for ray components (what the caster divides), moderate
+    /// quotients, plus random normal floats.
     fn pairs(n: usize) -> Vec<[f32; 2]> {
         let mut state = 0x2545_f491_4f6c_dd1du64;
         let mut next = move || {

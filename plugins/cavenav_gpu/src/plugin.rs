@@ -420,16 +420,17 @@ mod tests {
         if crate::testing::gpu_or_skip("a_buffer_the_device_cannot_hold_falls_back_to_the_cpu").is_none() {
             return;
         }
-        // A fake small adapter: no buffer above 8 KiB, below one 64 x 64 x 3 image.
-        let tiny = crate::GpuOptions { max_buffer_bytes: Some(8192), ..Default::default() };
+        // A fake small adapter: no buffer above 11 KiB, above the ray tables (10.2 KiB) and below
+        // one 64 x 64 x 3 image.
+        let tiny = crate::GpuOptions { max_buffer_bytes: Some(11264), ..Default::default() };
         let gpu = GpuSensors::with_options(&tiny).unwrap();
         let (mut app, map, agent, pose) = room_app(gpu);
         app.world_mut().run_schedule(SimTick);
         let status = app.world().resource::<GpuSensorStatus>().clone();
         let error = status.failed.clone().unwrap();
-        assert!(matches!(error, GpuError::TooLarge { needed: 12288, limit: 8192, .. }), "{error}");
+        assert!(matches!(error, GpuError::TooLarge { needed: 12288, limit: 11264, .. }), "{error}");
         let message = error.to_string();
-        assert!(message.contains("one agent's image") && message.contains("8192 bytes"), "{message}");
+        assert!(message.contains("one agent's image") && message.contains("11264 bytes"), "{message}");
         assert_eq!(*app.world().resource::<SensorBackend>(), SensorBackend::Cpu);
         assert_eq!(readings(&app, agent), cpu_readings(&map, &pose), "the CPU sensed the failed tick");
     }

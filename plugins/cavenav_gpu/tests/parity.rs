@@ -1,11 +1,13 @@
 //! The GPU caster against the CPU caster of `cavenav_sensors`, on thousands of poses: LiDAR
-//! ranges and goal flags bit for bit, camera bytes exactly.
+//! ranges and goal flags bit for bit, camera bytes exactly, with the authors' conventions
+//! exercised (truncated shades, black slices of rays that hit nothing, ties of the slice height).
 
 mod common;
 
 use cavenav_core::{Camera, CameraSettings, CaveMap, Lidar, LidarSettings, Preset};
 use cavenav_gpu::{AgentPose, GpuSensors};
-use cavenav_sensors::{CameraRenderer, LidarScanner};
+use cavenav_sensors::ray::{cast_ray_dir, direction_deg, rotate};
+use cavenav_sensors::{decimal, slice_rows, CameraRenderer, LidarScanner};
 use cavenav_world::{generate_caves, generate_winding, place_goal, TEST_MAPS};
 use common::{gpu_or_skip, pillar_map, Poses};
 
@@ -94,6 +96,28 @@ fn compare(
     tally
 }
 
+/// How often the authors' conventions decide a camera column among `agents` (CPU rays): shades
+/// that rounding half up would change, and rays that hit nothing whose black slice covers a
+/// background row that is not black.
+fn camera_cases(maps: &[CaveMap], agents: &[AgentPose], camera: &CameraRenderer) -> (usize, usize) {
+    let s = camera.settings();
+    let (mut truncated, mut black_over_background) = (0, 0);
+    for a in agents {
+        let heading = direction_deg(a.pose.heading_deg);
+        for (c, offset) in camera.column_offsets().iter().enumerate() {
+            let ray = cast_ray_dir(&maps[a.map as usize], a.pose.position, rotate(heading, *offset), s.max_range);
+            if ray.hit.is_some() {
+                let v = 255.0 * (1.0 - f64::from(ray.distance) / decimal(s.max_range));
+                truncated += usize::from((v + 0.5).floor() != v.floor());
+            } else {
+                let mut rows = slice_rows(camera.miss_halves()[c], s.height);
+                black_over_background += usize::from(rows.any(|r| camera.background_column()[r as usize] > 0));
+            }
+        }
+    }
+    (truncated, black_over_background)
+}
+
 fn random_agents(maps: &[CaveMap], per_map: usize, seed: u64) -> Vec<AgentPose> {
     let mut poses = Poses::new(seed);
     // Interleave the maps so that one dispatch mixes them.
@@ -114,6 +138,9 @@ fn paper_sensors_are_bit_identical_on_thousands_of_poses() {
     let preset = Preset::paper();
     let lidar = LidarScanner::new(&preset.lidar).unwrap();
     let camera = CameraRenderer::new(&preset.camera).unwrap();
+    let (truncated, black_over_background) = camera_cases(&maps, &agents, &camera);
+    eprintln!("{truncated} truncated shades, {black_over_background} black slices over background");
+    assert!(truncated > 10_000 && black_over_background > 1_000);
     compare(&mut gpu, &maps, &agents, &lidar, &camera).assert_identical("paper preset");
 }
 
@@ -144,6 +171,12 @@ fn other_settings_are_bit_identical_too() {
         (
             LidarSettings { rays: 150, fov_deg: 270.0, max_range: 3.3, normaliser: 3.3 },
             CameraSettings { width: 160, height: 120, fov_deg: 170.0, max_range: 3.0, ..Default::default() },
+        ),
+        // A middle column straight ahead and a wall scale whose slice heights tie at whole
+        // distances (21 / 1: half of it, 10.5, rounds to 10).
+        (
+            LidarSettings::default(),
+            CameraSettings { width: 9, height: 64, wall_scale: 21.0, background_edge: 77.7, ..Default::default() },
         ),
     ];
     for (i, (l, c)) in settings.iter().enumerate() {
@@ -188,6 +221,11 @@ fn exact_corners_axes_and_boundaries_are_bit_identical() {
     // rays along grid lines, origins on walls' faces and inside walls.
     let lidar = LidarScanner::new(&LidarSettings { rays: 9, fov_deg: 360.0, ..Default::default() }).unwrap();
     let camera = CameraRenderer::new(&CameraSettings { width: 5, fov_deg: 90.0, ..Default::default() }).unwrap();
+    // The same with slice heights that tie (wall_scale / p = 21 at p = 1 in the middle column,
+    // which looks straight ahead: 10.5 rounds to 10).
+    let tying =
+        CameraRenderer::new(&CameraSettings { width: 5, fov_deg: 90.0, wall_scale: 21.0, ..Default::default() })
+            .unwrap();
     let mut maps = vec![pillar_map()];
     let mut goal_in_corner = pillar_map();
     goal_in_corner.set_goal(glam::UVec2::new(6, 5)); // diagonal to walls (5, 5) and (7, 5)... and (6, 6)
@@ -219,6 +257,15 @@ fn exact_corners_axes_and_boundaries_are_bit_identical() {
         })
         .count();
     assert!(corners > 1000, "only {corners} corner hits");
+    let ties = agents
+        .iter()
+        .filter(|a| {
+            let hit = cast_ray_dir(&maps[a.map as usize], a.pose.position, direction_deg(a.pose.heading_deg), 12.4);
+            hit.hit.is_some() && hit.distance == 1.0
+        })
+        .count();
+    assert!(ties > 100, "only {ties} tying slices");
     compare(&mut gpu, &maps, &agents, &lidar, &camera)
         .assert_identical(&format!("exact cases ({corners} corner hits)"));
+    compare(&mut gpu, &maps, &agents, &lidar, &tying).assert_identical(&format!("exact cases ({ties} tying slices)"));
 }

@@ -12,7 +12,24 @@
 //! from a `HashMap`, whose order changes from run to run), so the same network always gives
 //! the same bytes; reading and validation use the `safetensors` crate. Files are written to a
 //! temporary name in the same directory, synced, then renamed: a crash leaves either the old
-//! file or the new one, never a torn one.
+//! file or the new one, never a torn one. A writer holds the checkpoint's [`CheckpointLock`],
+//! which also removes the temporary files a killed writer left.
+//!
+//! **Integrity.** The metadata key `checksum` is `crc32:` and 8 lowercase hex digits: the
+//! CRC-32 (IEEE, as zlib's `crc32`) of the data section (every byte after the header), then of
+//! every other metadata entry in key order, each as its key, a 0 byte, its value and a 0 byte.
+//! Loading recomputes it and refuses a file where it differs ([`CheckpointError::Checksum`])
+//! or that holds a metadata key other than `format`, `config`, `inputs`, `normalization`,
+//! `checksum` and `provenance.*` (so a damaged key name cannot pass for an older file),
+//! and refuses a tensor holding NaN or an infinity ([`CheckpointError::NonFinite`]); saving
+//! refuses non-finite weights too. Files written before the checksum existed have no
+//! `checksum` key: they load as before, with the non-finite check but without the checksum one.
+//! In Python: `zlib.crc32(b"".join(k.encode() + b"\0" + v.encode() + b"\0" for k, v in
+//! sorted(meta.items()) if k != "checksum"), zlib.crc32(data))`.
+//!
+//! **Bounds.** A file larger than [`MAX_CHECKPOINT_BYTES`] is refused before it is read, and
+//! the config in its metadata is bounded by [`ModelConfig::validate`] before any tensor is
+//! looked at.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
@@ -23,6 +40,7 @@ use safetensors::{Dtype, SafeTensors};
 use serde_json::{json, Value};
 
 use crate::config::{InputNormalization, ModelConfig};
+use crate::lock::CheckpointLock;
 use crate::model::PolicyNet;
 use crate::param::Param;
 
@@ -30,6 +48,11 @@ use crate::param::Param;
 pub const CHECKPOINT_FORMAT: &str = "cavenav-policy/1";
 /// Metadata key of the input features' specs.
 const INPUTS_KEY: &str = "inputs";
+/// Metadata key of the checksum (see the module docs).
+const CHECKSUM_KEY: &str = "checksum";
+/// Largest checkpoint file read: [`crate::MAX_PARAMS`] `f32` weights and safetensors' largest
+/// header (100 MB).
+pub const MAX_CHECKPOINT_BYTES: u64 = 4 * crate::MAX_PARAMS as u64 + 100_000_000;
 
 /// Why a checkpoint could not be written or read. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -94,6 +117,41 @@ pub enum CheckpointError {
         /// What the file holds (dtype and shape).
         found: String,
     },
+    /// The stored checksum is not that of the file's contents: the file was damaged.
+    #[error("{path}: the checksum does not match (stored {stored}, computed {computed}): the file is damaged")]
+    Checksum {
+        /// The file.
+        path: PathBuf,
+        /// The `checksum` metadata.
+        stored: String,
+        /// The checksum of the contents.
+        computed: String,
+    },
+    /// A tensor holds NaN or an infinity (at load: in the file; at save: in the network).
+    #[error("{path}: tensor `{name}` holds the non-finite value {value} at index {index}")]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// Position of the first non-finite value.
+        index: usize,
+        /// That value.
+        value: f32,
+    },
+    /// Another process (or another lock in this one) holds the checkpoint's lock.
+    #[error(
+        "{path} is being written by another run{} (its lock file: {lock})",
+        .holder.map(|p| format!(" (process {p})")).unwrap_or_default()
+    )]
+    Locked {
+        /// The checkpoint.
+        path: PathBuf,
+        /// The lock file.
+        lock: PathBuf,
+        /// The holder's process id, as its lock file says.
+        holder: Option<u32>,
+    },
     /// The metadata parsed but describes no valid network.
     #[error("{path}: {source}")]
     Invalid {
@@ -114,25 +172,43 @@ pub struct Checkpoint {
 }
 
 impl PolicyNet {
-    /// Writes the weights, config, normalisation and `provenance` to `path` (crash-safe).
+    /// Writes the weights, config, normalisation and `provenance` to `path` (crash-safe),
+    /// holding the checkpoint's [`CheckpointLock`] meanwhile.
+    ///
+    /// Errors: [`CheckpointError::Locked`] while another run holds the lock;
+    /// [`CheckpointError::NonFinite`] when a weight is NaN or infinite (nothing is written);
+    /// [`CheckpointError::Io`].
     pub fn save(&self, path: impl AsRef<Path>, provenance: &BTreeMap<String, String>) -> Result<(), CheckpointError> {
-        let path = path.as_ref();
+        let lock = CheckpointLock::acquire(path)?;
+        self.save_locked(&lock, provenance)
+    }
+
+    /// [`PolicyNet::save`] to the checkpoint whose lock the caller holds (taken when a run
+    /// starts, so that a second run on the same output is refused before it works).
+    pub fn save_locked(
+        &self,
+        lock: &CheckpointLock,
+        provenance: &BTreeMap<String, String>,
+    ) -> Result<(), CheckpointError> {
+        let path = lock.path();
         let io = |error| CheckpointError::Io { path: path.to_path_buf(), error };
+        for p in self.params() {
+            if let Some(index) = p.values().iter().position(|v| !v.is_finite()) {
+                return Err(CheckpointError::NonFinite {
+                    path: path.to_path_buf(),
+                    name: p.name().to_string(),
+                    index,
+                    value: p.values()[index],
+                });
+            }
+        }
         let header = header_bytes(self, provenance);
-        let file_name = path.file_name().ok_or_else(|| io(std::io::Error::other("the path names no file")))?;
-        let tmp = path.with_file_name(format!(".{}.tmp-{}", file_name.to_string_lossy(), std::process::id()));
+        let tmp = path.with_file_name(format!("{}{}", lock.temporary_prefix(), std::process::id()));
         let write = || -> std::io::Result<()> {
             let mut out = BufWriter::with_capacity(1 << 20, File::create(&tmp)?);
             out.write_all(&(header.len() as u64).to_le_bytes())?;
             out.write_all(&header)?;
-            let mut bytes = Vec::with_capacity(1 << 16);
-            for p in self.params() {
-                for block in p.values().chunks(1 << 14) {
-                    bytes.clear();
-                    bytes.extend(block.iter().flat_map(|v| v.to_le_bytes()));
-                    out.write_all(&bytes)?;
-                }
-            }
+            for_each_data_block(self, |block| out.write_all(block))?;
             out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
             fs::rename(&tmp, path)?;
             // Persist the rename itself (best effort: not every platform syncs directories).
@@ -148,7 +224,33 @@ impl PolicyNet {
     }
 }
 
-/// The JSON header, keys sorted, padded with spaces to a multiple of 8 bytes.
+/// The `checksum` metadata of a file whose data section went into `data` and whose metadata is
+/// `metadata` (any `checksum` entry in it is skipped): see the module docs.
+fn checksum(mut data: crc32fast::Hasher, metadata: &BTreeMap<String, String>) -> String {
+    for (key, value) in metadata.iter().filter(|(k, _)| *k != CHECKSUM_KEY) {
+        for bytes in [key.as_bytes(), b"\0", value.as_bytes(), b"\0"] {
+            data.update(bytes);
+        }
+    }
+    format!("crc32:{:08x}", data.finalize())
+}
+
+/// Calls `write` with the data section of `net` as it is written (each parameter's values,
+/// little-endian), a block at a time.
+fn for_each_data_block(net: &PolicyNet, mut write: impl FnMut(&[u8]) -> std::io::Result<()>) -> std::io::Result<()> {
+    let mut bytes = Vec::with_capacity(1 << 16);
+    for p in net.params() {
+        for block in p.values().chunks(1 << 14) {
+            bytes.clear();
+            bytes.extend(block.iter().flat_map(|v| v.to_le_bytes()));
+            write(&bytes)?;
+        }
+    }
+    Ok(())
+}
+
+/// The JSON header, keys sorted, padded with spaces to a multiple of 8 bytes, with the
+/// checksum of the data and the other metadata.
 fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u8> {
     let mut metadata = BTreeMap::new();
     metadata.insert("format".to_string(), CHECKPOINT_FORMAT.to_string());
@@ -162,6 +264,13 @@ fn header_bytes(net: &PolicyNet, provenance: &BTreeMap<String, String>) -> Vec<u
     for (k, v) in provenance {
         metadata.insert(format!("provenance.{k}"), v.clone());
     }
+    let mut data = crc32fast::Hasher::new();
+    for_each_data_block(net, |block| {
+        data.update(block);
+        Ok(())
+    })
+    .expect("hashing does not fail");
+    metadata.insert(CHECKSUM_KEY.to_string(), checksum(data, &metadata));
     let mut header: BTreeMap<String, Value> = BTreeMap::new();
     header.insert("__metadata__".to_string(), json!(metadata));
     let mut offset = 0usize;
@@ -190,13 +299,31 @@ impl Checkpoint {
 
     fn read(path: &Path, expected: Option<&ModelConfig>) -> Result<Self, CheckpointError> {
         let owned = || path.to_path_buf();
-        let bytes = fs::read(path).map_err(|error| CheckpointError::Io { path: owned(), error })?;
+        let bytes = cavenav_core::read_capped(path, MAX_CHECKPOINT_BYTES)
+            .map_err(|error| CheckpointError::Io { path: owned(), error })?;
         let corrupt =
             |e: safetensors::SafeTensorError| CheckpointError::Corrupt { path: owned(), reason: e.to_string() };
         let tensors = SafeTensors::deserialize(&bytes).map_err(corrupt)?;
-        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(corrupt)?;
+        let (header_len, header) = SafeTensors::read_metadata(&bytes).map_err(corrupt)?;
         let meta = header.metadata().clone().unwrap_or_default();
         let not_policy = |reason: String| CheckpointError::NotAPolicy { path: owned(), reason };
+        // Only known keys: a damaged key name (say `checksum` with a flipped bit) must not pass
+        // for a file written before that key existed.
+        let known = ["format", "config", "normalization", INPUTS_KEY, CHECKSUM_KEY];
+        if let Some(key) = meta.keys().filter(|k| !known.contains(&k.as_str()) && !k.starts_with("provenance.")).min() {
+            return Err(not_policy(format!("unknown metadata key `{key}`")));
+        }
+        if let Some(stored) = meta.get(CHECKSUM_KEY) {
+            if !stored.starts_with("crc32:") {
+                return Err(not_policy(format!("`{CHECKSUM_KEY}` is `{stored}`, not `crc32:<8 hex digits>`")));
+            }
+            let mut data = crc32fast::Hasher::new();
+            data.update(bytes.get(8 + header_len..).unwrap_or_default());
+            let computed = checksum(data, &meta.iter().map(|(k, v)| (k.clone(), v.clone())).collect());
+            if *stored != computed {
+                return Err(CheckpointError::Checksum { path: owned(), stored: stored.clone(), computed });
+            }
+        }
         match meta.get("format") {
             Some(f) if f == CHECKPOINT_FORMAT => {}
             Some(f) => {
@@ -239,7 +366,11 @@ impl Checkpoint {
                     found: format!("{:?} {:?}", view.dtype(), view.shape()),
                 });
             }
-            let values = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            let values: Vec<f32> =
+                view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(CheckpointError::NonFinite { path: owned(), name: spec.name, index, value: values[index] });
+            }
             params.push(Param::new(spec.name, spec.shape, values).map_err(invalid)?);
         }
         let net = PolicyNet::from_params(&config, normalization, inputs.as_deref(), params).map_err(invalid)?;
@@ -338,23 +469,73 @@ mod tests {
         // A file written before `inputs` existed: the paper's camera and LiDAR, with the
         // file's normalisation.
         let old = PolicyNet::init(&tiny(), 4).unwrap();
-        let mut header = header_bytes(&old, &provenance());
-        let text = String::from_utf8(header.clone()).unwrap();
-        let key = format!(",\"{INPUTS_KEY}\":");
-        let start = text.find(&key).unwrap();
-        let end = start + text[start + 1..].find(",\"").unwrap() + 1;
-        header = format!("{}{}", &text[..start], &text[end..]).into_bytes();
-        header.resize(header.len().next_multiple_of(8), b' ');
-        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
-        bytes.extend(&header);
-        for p in old.params() {
-            bytes.extend(p.values().iter().flat_map(|v| v.to_le_bytes()));
-        }
+        let bytes = without_metadata(&old, &[INPUTS_KEY, CHECKSUM_KEY]);
         let legacy = dir.path().join("legacy.safetensors");
         fs::write(&legacy, bytes).unwrap();
         let back = Checkpoint::load(&legacy).unwrap().net;
         assert_eq!(back.inputs(), old.inputs());
         assert_eq!(back.inputs().spec("lidar").unwrap().normaliser, 13.3);
+    }
+
+    /// The file `net.save` writes, with the metadata `keys` removed: what older versions wrote.
+    pub(crate) fn without_metadata(net: &PolicyNet, keys: &[&str]) -> Vec<u8> {
+        let mut header: Value = serde_json::from_slice(&header_bytes(net, &provenance())).unwrap();
+        let meta = header["__metadata__"].as_object_mut().unwrap();
+        for key in keys {
+            assert!(meta.remove(*key).is_some(), "{key}");
+        }
+        let mut header = serde_json::to_vec(&header).unwrap();
+        header.resize(header.len().next_multiple_of(8), b' ');
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend(&header);
+        for_each_data_block(net, |block| {
+            bytes.extend(block);
+            Ok(())
+        })
+        .unwrap();
+        bytes
+    }
+
+    #[test]
+    fn files_without_a_checksum_load_the_same_weights() {
+        let dir = tempfile::tempdir().unwrap();
+        let net = PolicyNet::init(&tiny(), 5).unwrap();
+        let legacy = dir.path().join("legacy.safetensors");
+        fs::write(&legacy, without_metadata(&net, &[CHECKSUM_KEY])).unwrap();
+        let back = Checkpoint::load(&legacy).unwrap();
+        assert_eq!(back.provenance, provenance());
+        for (a, b) in net.params().zip(back.net.params()) {
+            assert_eq!((a.name(), a.values()), (b.name(), b.values()));
+        }
+        // Saved again, it gains a checksum and nothing else changes but the header.
+        let again = dir.path().join("again.safetensors");
+        back.net.save(&again, &provenance()).unwrap();
+        let (old, new) = (fs::read(&legacy).unwrap(), fs::read(&again).unwrap());
+        let data = |b: &[u8]| b[8 + u64::from_le_bytes(b[..8].try_into().unwrap()) as usize..].to_vec();
+        assert_eq!(data(&old), data(&new), "the weights' bytes are the same");
+        let (_, meta) = SafeTensors::read_metadata(&new).unwrap();
+        assert!(meta.metadata().as_ref().unwrap()[CHECKSUM_KEY].starts_with("crc32:"));
+    }
+
+    #[test]
+    fn non_finite_weights_are_not_saved() {
+        let dir = tempfile::tempdir().unwrap();
+        let net = PolicyNet::init(&tiny(), 5).unwrap();
+        let params: Vec<Param> = net
+            .params()
+            .map(|p| {
+                let mut values = p.values().to_vec();
+                if p.name() == "lidar.0.bias" {
+                    values[2] = f32::NAN;
+                }
+                Param::new(p.name(), p.shape().to_vec(), values).unwrap()
+            })
+            .collect();
+        let bad = PolicyNet::from_params(net.config(), *net.normalization(), None, params).unwrap();
+        let path = dir.path().join("nan.safetensors");
+        let err = bad.save(&path, &provenance()).unwrap_err();
+        assert!(matches!(&err, CheckpointError::NonFinite { name, index: 2, .. } if name == "lidar.0.bias"), "{err}");
+        assert!(!path.exists() && fs::read_dir(dir.path()).unwrap().count() == 0, "nothing is written");
     }
 
     #[test]

@@ -81,6 +81,26 @@ pub struct InputShape {
     pub shape: Vec<usize>,
 }
 
+/// Actions the network chooses between: `cavenav_core::Action`'s forward, left and right.
+pub const ACTIONS: usize = cavenav_core::Action::ALL.len();
+/// Largest `image_height` and `image_width` (the preset's camera allows 1024 too).
+pub const MAX_IMAGE_SIDE: usize = 1024;
+/// Largest `image_channels`.
+pub const MAX_IMAGE_CHANNELS: usize = 64;
+/// Largest `lidar_rays` (the preset's LiDAR allows 1024 too).
+pub const MAX_LIDAR_RAYS: usize = 1024;
+/// Largest `conv_kernel` and `conv_stride`.
+pub const MAX_KERNEL: usize = 32;
+/// Most layers in each of `conv_filters`, `lidar_widths` and `head_widths`, and most `inputs`.
+pub const MAX_LAYERS: usize = 16;
+/// Largest filter count or dense width of one layer.
+pub const MAX_LAYER_WIDTH: usize = 65_536;
+/// Largest number of values in one frame of an input listed in `input_shapes`.
+pub const MAX_INPUT_VALUES: usize = 1 << 24;
+/// Most trainable parameters a network may have: 2^28, 1 GiB of `f32` weights (the paper's
+/// network has 8.4 million).
+pub const MAX_PARAMS: usize = 1 << 28;
+
 /// The paper's inputs, in order.
 pub const PAPER_INPUTS: [&str; 2] = [CAMERA, LIDAR];
 /// Name of the built-in camera feature.
@@ -153,8 +173,15 @@ impl ModelConfig {
         }
     }
 
-    /// The geometry of every convolution for one sample, in order.
+    /// The geometry of every convolution for one sample, in order. Errors when a size is out
+    /// of its bounds (see [`ModelConfig::validate`]).
     pub fn conv_geometries(&self) -> Result<Vec<ConvGeometry>, PolicyError> {
+        self.check_sizes()?;
+        self.geometries_of_valid()
+    }
+
+    /// [`ModelConfig::conv_geometries`] of a config whose sizes are in bounds.
+    fn geometries_of_valid(&self) -> Result<Vec<ConvGeometry>, PolicyError> {
         let mut shape = (self.image_height, self.image_width, self.image_channels);
         let mut out = Vec::with_capacity(self.conv_filters.len());
         for (i, &filters) in self.conv_filters.iter().enumerate() {
@@ -170,7 +197,7 @@ impl ModelConfig {
     pub fn image_features(&self) -> Result<usize, PolicyError> {
         Ok(match self.conv_geometries()?.last() {
             Some(g) => g.out_sample_len(),
-            None => self.image_height * self.image_width * self.image_channels,
+            None => self.image_height.saturating_mul(self.image_width).saturating_mul(self.image_channels),
         })
     }
 
@@ -227,9 +254,9 @@ impl ModelConfig {
         let features: usize = self
             .vector_input_names()
             .filter_map(|name| self.input_shape(name))
-            .map(|shape| shape.iter().product::<usize>())
-            .sum();
-        features + if self.previous_action { self.actions } else { 0 }
+            .map(|shape| shape.iter().fold(1usize, |n, &d| n.saturating_mul(d)))
+            .fold(0usize, usize::saturating_add);
+        features.saturating_add(if self.previous_action { self.actions } else { 0 })
     }
 
     /// Matches the config's inputs with `available` features (a dataset's observations, an
@@ -280,30 +307,52 @@ impl ModelConfig {
     /// Checks that the config describes a network; the error names the first problem. Inputs
     /// whose shapes are not known yet pass (see [`ModelConfig::resolve`]); building a network
     /// needs them.
+    ///
+    /// Every size is bounded before anything is allocated from it: [`MAX_IMAGE_SIDE`],
+    /// [`MAX_IMAGE_CHANNELS`], [`MAX_LIDAR_RAYS`], [`MAX_KERNEL`], [`MAX_LAYERS`] layers (and
+    /// inputs) of at most [`MAX_LAYER_WIDTH`], [`MAX_INPUT_VALUES`] per extra input, and, once
+    /// resolved, [`MAX_PARAMS`] parameters in all. `actions` must be [`ACTIONS`] (3).
     pub fn validate(&self) -> Result<(), PolicyError> {
-        let positive = [
-            ("image_height", self.image_height),
-            ("image_width", self.image_width),
-            ("image_channels", self.image_channels),
-            ("lidar_rays", self.lidar_rays),
-            ("conv_kernel", self.conv_kernel),
-            ("conv_stride", self.conv_stride),
-            ("actions", self.actions),
-        ];
-        if let Some((field, _)) = positive.iter().find(|(_, v)| *v == 0) {
-            return Err(self.invalid(format!("`{field}` must be positive")));
-        }
+        self.check_sizes()?;
         self.validate_inputs()?;
+        self.geometries_of_valid()?;
+        Ok(())
+    }
+
+    /// The bounds of [`ModelConfig::validate`] on each size, layer list and `actions`.
+    fn check_sizes(&self) -> Result<(), PolicyError> {
+        let sizes = [
+            ("image_height", self.image_height, MAX_IMAGE_SIDE),
+            ("image_width", self.image_width, MAX_IMAGE_SIDE),
+            ("image_channels", self.image_channels, MAX_IMAGE_CHANNELS),
+            ("lidar_rays", self.lidar_rays, MAX_LIDAR_RAYS),
+            ("conv_kernel", self.conv_kernel, MAX_KERNEL),
+            ("conv_stride", self.conv_stride, MAX_KERNEL),
+        ];
+        if let Some((field, v, max)) = sizes.iter().find(|(_, v, max)| !(1..=*max).contains(v)) {
+            return Err(self.invalid(format!("`{field}` is {v}; it must be 1..={max}")));
+        }
+        if self.actions != ACTIONS {
+            return Err(self.invalid(format!(
+                "`actions` is {}, but the network chooses between exactly {ACTIONS} actions (forward, left, right)",
+                self.actions
+            )));
+        }
+        if self.inputs.len() > MAX_LAYERS {
+            return Err(self.invalid(format!("`inputs` lists {} features; at most {MAX_LAYERS}", self.inputs.len())));
+        }
         for (field, widths) in [
             ("conv_filters", &self.conv_filters),
             ("lidar_widths", &self.lidar_widths),
             ("head_widths", &self.head_widths),
         ] {
-            if let Some(i) = widths.iter().position(|w| *w == 0) {
-                return Err(self.invalid(format!("`{field}[{i}]` is zero")));
+            if widths.len() > MAX_LAYERS {
+                return Err(self.invalid(format!("`{field}` has {} layers; at most {MAX_LAYERS}", widths.len())));
+            }
+            if let Some(i) = widths.iter().position(|w| !(1..=MAX_LAYER_WIDTH).contains(w)) {
+                return Err(self.invalid(format!("`{field}[{i}]` is {}; it must be 1..={MAX_LAYER_WIDTH}", widths[i])));
             }
         }
-        self.conv_geometries()?;
         Ok(())
     }
 
@@ -311,6 +360,12 @@ impl ModelConfig {
     /// Needs a resolved config (every input's shape known).
     pub fn param_specs(&self) -> Result<Vec<ParamSpec>, PolicyError> {
         self.validate_resolved()?;
+        self.specs_of_valid()
+    }
+
+    /// [`ModelConfig::param_specs`] of a config whose sizes passed [`ModelConfig::validate`]
+    /// (which bounds them so no product below overflows).
+    fn specs_of_valid(&self) -> Result<Vec<ParamSpec>, PolicyError> {
         let mut specs = Vec::new();
         let mut push = |prefix: &str, i: usize, weight: Vec<usize>, fans: (usize, usize), out: usize| {
             specs.push(ParamSpec { name: format!("{prefix}.{i}.weight"), shape: weight, fans: Some(fans) });
@@ -343,6 +398,7 @@ impl ModelConfig {
     /// gradients of every layer, input gradients of every layer but the two that read the
     /// observation).
     pub fn flops_per_sample(&self) -> Result<FlopCount, PolicyError> {
+        let specs = self.param_specs()?;
         let mut forward = 0;
         let mut input_grads = 0;
         for (i, g) in self.conv_geometries()?.iter().enumerate() {
@@ -350,7 +406,6 @@ impl ModelConfig {
             forward += macs;
             input_grads += if i > 0 { macs } else { 0 };
         }
-        let specs = self.param_specs()?;
         for spec in specs.iter().filter(|s| s.shape.len() == 2) {
             let macs = spec.shape[0] * spec.shape[1];
             forward += macs;
@@ -389,6 +444,13 @@ impl ModelConfig {
             if shape.shape.is_empty() || shape.shape.contains(&0) {
                 return Err(self.invalid(format!("input `{name}` has the empty shape {:?}", shape.shape)));
             }
+            let values = shape.shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+            if shape.shape.len() > 3 || values.is_none_or(|n| n > MAX_INPUT_VALUES) {
+                return Err(self.invalid(format!(
+                    "input `{name}` has the shape {:?}; at most 3 axes and {MAX_INPUT_VALUES} values are allowed",
+                    shape.shape
+                )));
+            }
         }
         let images: Vec<&str> = self.inputs_of(FeatureKind::Image).collect();
         if images.len() > 1 || (self.is_resolved() && images.is_empty()) {
@@ -411,7 +473,8 @@ impl ModelConfig {
         Ok(())
     }
 
-    /// [`ModelConfig::validate`], and every input's shape known.
+    /// [`ModelConfig::validate`], every input's shape known, and at most [`MAX_PARAMS`]
+    /// parameters.
     fn validate_resolved(&self) -> Result<(), PolicyError> {
         self.validate()?;
         if let Some(name) = self.inputs.iter().find(|name| self.input_kind(name).is_none()) {
@@ -420,7 +483,14 @@ impl ModelConfig {
                  (ModelConfig::resolve, which `cavenav train` does with the dataset's)"
             )));
         }
-        Ok(())
+        let count = self.specs_of_valid()?.iter().try_fold(0usize, |total, spec| {
+            spec.shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).and_then(|n| total.checked_add(n))
+        });
+        match count {
+            Some(n) if n <= MAX_PARAMS => Ok(()),
+            Some(n) => Err(self.invalid(format!("the network would have {n} parameters; at most {MAX_PARAMS}"))),
+            None => Err(self.invalid("the network's parameter count overflows".into())),
+        }
     }
 
     fn invalid(&self, why: String) -> PolicyError {
@@ -521,11 +591,41 @@ mod tests {
         c.head_widths = vec![128, 0];
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("bad") && e.contains("head_widths[1]"), "{e}");
-        let c = ModelConfig { conv_padding: Padding::Valid, conv_kernel: 40, ..ModelConfig::paper() };
+        let c = ModelConfig {
+            conv_padding: Padding::Valid,
+            image_height: 40,
+            image_width: 40,
+            conv_kernel: 30,
+            ..ModelConfig::paper()
+        };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("conv layer 1"), "{e}");
         let c = ModelConfig { actions: 0, ..ModelConfig::paper() };
         assert!(c.num_params().unwrap_err().to_string().contains("actions"));
+    }
+
+    #[test]
+    fn counts_and_sizes_are_bounded_before_use() {
+        let check = |c: ModelConfig, needle: &str| {
+            let e = c.param_specs().unwrap_err().to_string();
+            assert!(e.contains(needle), "{needle}: {e}");
+        };
+        // The network chooses between forward, left and right: 2 or 100 logits fit nothing.
+        for actions in [2, 100] {
+            check(ModelConfig { actions, ..ModelConfig::paper() }, "exactly 3 actions");
+        }
+        check(ModelConfig { head_widths: vec![usize::MAX], ..ModelConfig::paper() }, "head_widths[0]");
+        check(ModelConfig { conv_filters: vec![8; 17], ..ModelConfig::paper() }, "at most 16");
+        check(ModelConfig { image_width: 1 << 40, ..ModelConfig::paper() }, "`image_width`");
+        check(ModelConfig { conv_kernel: usize::MAX, ..ModelConfig::paper() }, "`conv_kernel`");
+        // Each layer within bounds, but the whole over MAX_PARAMS: 65,536 x 65,600 weights.
+        check(ModelConfig { head_widths: vec![65_536], ..ModelConfig::paper() }, "parameters; at most");
+        let mut huge = ModelConfig::paper().with_inputs(&["camera", "lidar", "beacon"]);
+        huge.input_shapes
+            .insert("beacon".into(), InputShape { kind: FeatureKind::Vector, shape: vec![1 << 40, 1 << 40] });
+        let e = huge.validate().unwrap_err().to_string();
+        assert!(e.contains("`beacon`") && e.contains("values"), "{e}");
+        ModelConfig::paper().validate().unwrap();
     }
 
     #[test]

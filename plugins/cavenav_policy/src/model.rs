@@ -457,13 +457,7 @@ mod tests {
     fn other_architectures_run_from_the_same_code() {
         for c in [
             ModelConfig { conv_stride: 2, conv_filters: vec![4, 4, 4], head_widths: vec![8], ..tiny_config() },
-            ModelConfig {
-                conv_filters: vec![],
-                lidar_widths: vec![],
-                head_widths: vec![],
-                actions: 4,
-                ..tiny_config()
-            },
+            ModelConfig { conv_filters: vec![], lidar_widths: vec![], head_widths: vec![], ..tiny_config() },
             ModelConfig { conv_padding: crate::Padding::Valid, ..tiny_config() },
         ] {
             let net = PolicyNet::init(&c, 0).unwrap();

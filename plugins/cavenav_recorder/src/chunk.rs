@@ -75,8 +75,38 @@ pub(crate) fn write(frames: &EpisodeFrames, record: &EpisodeRecord, path: &Path)
     })
 }
 
+/// The largest a chunk of `length` frames can be: its tensors' bytes and a header of at most
+/// 1 MiB (the header holds one line of metadata and a few lines per tensor). `None` when that
+/// overflows.
+pub(crate) fn max_file_len(info: &DatasetInfo, length: u64) -> Option<u64> {
+    let labels = info.labels.len() as u64;
+    let frame = info.observations.iter().try_fold(labels + 2 * 8, |n, spec| {
+        let size = match spec.dtype {
+            Dtype::U8 => 1,
+            Dtype::F32 => 4,
+        };
+        (spec.elements() as u64).checked_mul(size).and_then(|b| n.checked_add(b))
+    })?;
+    frame.checked_mul(length)?.checked_add((1 << 20) + 8)
+}
+
+/// Checks the index line `record` against the copy the chunk holds in its metadata (which the
+/// chunk's checksum covers, unlike the index line's own fields), ignoring the checksum field
+/// (the copy was written before it). A chunk without a copy passes.
+fn check_own_record(bytes: &[u8], path: &Path, record: &EpisodeRecord) -> Result<(), DatasetError> {
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| DatasetError::chunk(path, e.to_string()))?;
+    let Some(line) = header.metadata().as_ref().and_then(|m| m.get(METADATA_KEY)) else { return Ok(()) };
+    let own: EpisodeRecord = serde_json::from_str(line)
+        .map_err(|e| DatasetError::chunk(path, format!("its `{METADATA_KEY}` metadata is not an index line: {e}")))?;
+    if own != (EpisodeRecord { checksum: own.checksum.clone(), ..record.clone() }) {
+        let index = serde_json::to_string(&EpisodeRecord { checksum: None, ..record.clone() }).unwrap_or_default();
+        return Err(DatasetError::chunk(path, format!("the index says {index} but the chunk was written as {line}")));
+    }
+    Ok(())
+}
+
 /// Reads the chunk `bytes` of episode `record` (file `path`), checking every tensor against
-/// `info` and the record.
+/// `info` and the record, and the record against the chunk's own copy of it.
 pub(crate) fn decode(
     bytes: &[u8],
     path: &Path,
@@ -85,6 +115,7 @@ pub(crate) fn decode(
 ) -> Result<EpisodeFrames, DatasetError> {
     let chunk = SafeTensors::deserialize(bytes)
         .map_err(|e| DatasetError::chunk(path, format!("truncated or corrupt ({e})")))?;
+    check_own_record(bytes, path, record)?;
     let t = usize::try_from(record.length).map_err(|_| DatasetError::chunk(path, "length too large"))?;
     let tensor = |name: &str, dtype: StDtype, frame_shape: &[usize]| -> Result<TensorView<'_>, DatasetError> {
         let view = chunk.tensor(name).map_err(|_| DatasetError::chunk(path, format!("no `{name}` tensor")))?;

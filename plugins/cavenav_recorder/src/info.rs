@@ -241,7 +241,9 @@ fn canonical_json(value: &impl Serialize) -> serde_json::Value {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeRecord {
-    /// Position of the episode in the dataset (0, 1, 2, ... across appends); also its chunk number.
+    /// Position of the episode in the dataset (0, 1, 2, ... across appends); also its chunk
+    /// number. Numbers may be missing: those of episodes a recorder dropped, or that were
+    /// running when a recording crashed.
     pub episode_index: u64,
     /// Index of the episode in the plan that ran it (`Episode::index`).
     pub plan_index: u64,
@@ -257,6 +259,11 @@ pub struct EpisodeRecord {
     pub suite: Option<String>,
     /// The chunk file, relative to the dataset directory.
     pub chunk: String,
+    /// The CRC-32 of the chunk file's bytes, `crc32:` and 8 lowercase hex digits (zlib's
+    /// `crc32`), checked when the chunk is read. Absent in datasets written before it existed
+    /// (and in the copy of the line a chunk holds in its own metadata, written before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
 }
 
 /// The chunk file name of the episode at `episode_index`, relative to the dataset directory.

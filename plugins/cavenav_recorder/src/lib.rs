@@ -3,6 +3,7 @@
 mod chunk;
 mod error;
 mod frames;
+mod index;
 mod info;
 mod reader;
 mod recorder;

@@ -1,12 +1,12 @@
 //! Reading a dataset back: its description, its episode index, an episode's frames, and the
 //! (image, LiDAR, label) samples a trainer consumes.
 
-use std::fs;
 use std::path::{Path, PathBuf};
 
 use cavenav_core::{Action, Dtype};
 
-use crate::writer::{parse_index, INDEX_FILE, INFO_FILE};
+use crate::index::checksum;
+use crate::writer::read_metadata;
 use crate::{chunk, DatasetError, DatasetInfo, EpisodeFrames, EpisodeRecord};
 
 /// A dataset on disk, opened for reading. Opening reads only the metadata; chunks are read
@@ -16,25 +16,30 @@ pub struct Dataset {
     dir: PathBuf,
     info: DatasetInfo,
     episodes: Vec<EpisodeRecord>,
+    check_checksums: bool,
 }
 
 impl Dataset {
     /// Opens the dataset in `dir`: checks `meta/info.json` and reads `meta/episodes.jsonl`,
     /// ignoring a last line cut short by a crash (one without its final newline).
+    ///
+    /// The index's lines may come in any order and the episode numbers may have gaps: a
+    /// recording with several environments appends each episode as it ends, and a crashed one
+    /// leaves the numbers of the episodes that were running unused (a recording that finishes
+    /// rewrites the index in order). [`Dataset::episodes`] are in episode order either way.
     pub fn open(dir: impl AsRef<Path>) -> Result<Self, DatasetError> {
         let dir = dir.as_ref().to_path_buf();
-        let info_path = dir.join(INFO_FILE);
-        let text = fs::read_to_string(&info_path).map_err(DatasetError::io(&info_path))?;
-        let info = DatasetInfo::from_json(&text, &info_path)?;
-        let index_path = dir.join(INDEX_FILE);
-        let index = match fs::read_to_string(&index_path) {
-            Ok(text) => text,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-            Err(source) => return Err(DatasetError::Io { path: index_path, source }),
-        };
-        let complete = index.rfind('\n').map_or(0, |i| i + 1);
-        let episodes = parse_index(&index[..complete], &index_path)?;
-        Ok(Self { dir, info, episodes })
+        let (info, episodes) = read_metadata(&dir)?;
+        Ok(Self { dir, info, episodes, check_checksums: true })
+    }
+
+    /// Whether [`Dataset::load_episode`] checks each chunk against the checksum its index line
+    /// holds (on by default; lines written before checksums existed have none to check). Off
+    /// saves the CRC-32 pass over each chunk's bytes (see the crate README for its cost); the
+    /// structure of every chunk is still checked.
+    pub fn with_checksum_checks(mut self, check: bool) -> Self {
+        self.check_checksums = check;
+        self
     }
 
     /// The dataset directory.
@@ -47,7 +52,7 @@ impl Dataset {
         &self.info
     }
 
-    /// The index: one record per complete episode, in dataset order.
+    /// The index: one record per complete episode, in episode order.
     pub fn episodes(&self) -> &[EpisodeRecord] {
         &self.episodes
     }
@@ -64,11 +69,13 @@ impl Dataset {
 
     /// Frames over all episodes, as the index counts them.
     pub fn total_frames(&self) -> u64 {
-        self.episodes.iter().map(|e| e.length).sum()
+        self.episodes.iter().fold(0, |n, e| n.saturating_add(e.length))
     }
 
     /// Reads and checks the chunk of episode `i` (its position in [`Dataset::episodes`]).
-    /// A missing, truncated or inconsistent chunk is an error naming the file.
+    /// A missing, truncated, damaged (checksum) or inconsistent chunk is an error naming the
+    /// file. A file larger than an episode of the record's length can be is refused before it
+    /// is read.
     pub fn load_episode(&self, i: usize) -> Result<EpisodeFrames, DatasetError> {
         let record = self.episodes.get(i).ok_or_else(|| DatasetError::NoSuchEpisode {
             dir: self.dir.clone(),
@@ -76,7 +83,21 @@ impl Dataset {
             count: self.episodes.len(),
         })?;
         let path = self.dir.join(&record.chunk);
-        let bytes = fs::read(&path).map_err(DatasetError::io(&path))?;
+        let max = chunk::max_file_len(&self.info, record.length).ok_or_else(|| {
+            DatasetError::chunk(&path, format!("an episode of {} frames is too large", record.length))
+        })?;
+        let bytes = cavenav_core::read_capped(&path, max).map_err(DatasetError::io(&path))?;
+        if self.check_checksums
+            && let Some(expected) = &record.checksum
+        {
+            let found = checksum(&bytes);
+            if &found != expected {
+                return Err(DatasetError::chunk(
+                    &path,
+                    format!("its checksum is {found}, the index says {expected}: the file is damaged"),
+                ));
+            }
+        }
         chunk::decode(&bytes, &path, &self.info, record)
     }
 
@@ -178,6 +199,7 @@ mod tests {
     use super::*;
     use crate::test_support::{frames, meta, small_info};
     use crate::DatasetWriter;
+    use std::fs;
 
     /// A dataset of three episodes (keys 0, 1, 2; lengths 2, 3, 4).
     fn three_episodes(info: &DatasetInfo) -> tempfile::TempDir {
@@ -255,7 +277,10 @@ mod tests {
         fs::write(&b, bytes_a).unwrap();
         let dataset = Dataset::open(dir.path()).unwrap();
         let err = dataset.load_episode(0).unwrap_err();
-        assert!(err.to_string().contains("chunk-000000") && err.to_string().contains("say U8 [2, 6, 8, 3]"), "{err}");
+        assert!(err.to_string().contains("chunk-000000") && err.to_string().contains("checksum"), "{err}");
+        // Without the checksum check, the chunk's own copy of its index line gives it away.
+        let err = dataset.with_checksum_checks(false).load_episode(0).unwrap_err();
+        assert!(err.to_string().contains("chunk-000000") && err.to_string().contains("written as"), "{err}");
     }
 
     #[test]

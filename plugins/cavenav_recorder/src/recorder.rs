@@ -1,5 +1,5 @@
 //! The recorder in the tick: buffers each recorded agent's frames during its episode and hands
-//! ended episodes to the writer thread in plan order.
+//! each episode to the writer thread as soon as it ends, numbered by its place in the plan.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
@@ -34,7 +34,20 @@ pub struct Recording;
 /// - [`hand_over_ended_episodes`] in [`RecorderSystems::HandOver`] (inside
 ///   [`TickSystems::Reset`], before `cavenav_world::EpisodesSystems` starts the next episodes):
 ///   takes the frames of the episodes that ended this tick ([`EpisodeEnded`]) and queues them
-///   for writing in plan order, whatever the number of environments.
+///   for writing at once, each as episode `first + n` of the dataset, where `first` is the
+///   writer's [`DatasetWriter::next_index`] and `n` the episode's place among the recorded
+///   episodes in the order they started (the plan's order, whatever the number of
+///   environments).
+///
+/// **What a crash loses.** Each episode is on disk (chunk, then index line, each synced) as
+/// soon as the writer thread has written it, which is right after it ends unless the thread is
+/// busy: a `kill -9` loses the episodes still running and at most the 3 that ended but are
+/// still queued or being written (the queue holds 2). It never loses an episode because an
+/// earlier one is still running. The index then lists the episodes in the order they ended,
+/// with the numbers of the lost ones missing; readers accept that, and the next writer goes on
+/// after the highest number. [`Recorder::finish`] rewrites the index in episode order, so a
+/// recording that finishes gives the same bytes whatever the number of environments. An
+/// episode the recorder drops (a frame could not be recorded) leaves its number unused too.
 pub struct RecorderPlugin {
     recorder: Mutex<Option<Recorder>>,
 }
@@ -91,7 +104,7 @@ pub struct RecorderSummary {
     /// Episodes not recorded because a frame could not be read (a missing sensor reading, a
     /// missing `ExpertLabel`, ...); each is logged with its reason.
     pub episodes_dropped: u64,
-    /// Episodes that ended and wait for an earlier one, or for the writer.
+    /// Episodes that ended and wait for the writer thread.
     pub episodes_pending: u64,
     /// Episodes being recorded.
     pub episodes_in_flight: u64,
@@ -111,17 +124,18 @@ struct AgentBuffer {
     broken: Option<String>,
 }
 
-/// The recorder's state: per-agent buffers, ended episodes waiting for their turn, and the
-/// writer thread. Call [`Recorder::finish`] after a run to write what waits and learn whether
-/// every write succeeded; dropping it does the same and logs errors.
+/// The recorder's state: per-agent buffers and the writer thread. Call [`Recorder::finish`]
+/// after a run to write what waits and learn whether every write succeeded; dropping it does
+/// the same and logs errors.
 #[derive(Resource, Debug)]
 pub struct Recorder {
     info: DatasetInfo,
     all_agents: bool,
     sink: Sink,
     buffers: BTreeMap<Entity, AgentBuffer>,
+    /// The dataset index of the first episode recorded.
+    first_index: u64,
     next_order: u64,
-    ended: BTreeMap<u64, (EpisodeMeta, EpisodeFrames)>,
     sent: u64,
     dropped: u64,
     /// A configuration error that stopped recording.
@@ -133,13 +147,14 @@ impl Recorder {
     /// A recorder writing with `writer` on a thread of its own.
     pub fn new(writer: DatasetWriter) -> Result<Self, DatasetError> {
         let info = writer.info().clone();
+        let first_index = writer.next_index();
         Ok(Self {
             info,
             all_agents: false,
             sink: Sink::start(writer)?,
             buffers: BTreeMap::new(),
+            first_index,
             next_order: 0,
-            ended: BTreeMap::new(),
             sent: 0,
             dropped: 0,
             failure: None,
@@ -169,13 +184,14 @@ impl Recorder {
             episodes_written: written,
             frames_written: progress.frames.load(Ordering::Relaxed),
             episodes_dropped: self.dropped,
-            episodes_pending: self.ended.len() as u64 + self.sent.saturating_sub(written),
+            episodes_pending: self.sent.saturating_sub(written),
             episodes_in_flight: self.buffers.len() as u64,
         }
     }
 
-    /// Writes every ended episode still waiting, discards those still running, waits for the
-    /// writer and closes it. Returns the counts, or the first error that stopped recording.
+    /// Discards the episodes still running, waits for the writer to write every ended one,
+    /// and closes it (which puts the index in episode order). Returns the counts, or the first
+    /// error that stopped recording.
     pub fn finish(&mut self) -> Result<RecorderSummary, DatasetError> {
         if self.finished {
             return Err(DatasetError::Recorder("finish was called twice".into()));
@@ -183,7 +199,6 @@ impl Recorder {
         self.finished = true;
         let in_flight = self.buffers.len() as u64;
         self.buffers.clear();
-        self.send_ended_before(u64::MAX);
         let closed = self.sink.close();
         if let Some(failure) = self.failure.take() {
             return Err(failure);
@@ -298,7 +313,7 @@ impl Recorder {
                     driver: buffer.driver.to_string(),
                     suite: suite.clone(),
                 };
-                self.ended.insert(buffer.order, (meta, buffer.frames));
+                self.send(buffer.order, meta, buffer.frames);
             }
         }
         let stale: Vec<Entity> = self
@@ -312,24 +327,15 @@ impl Recorder {
                 self.drop_episode(&buffer, "its episode stopped without an EpisodeEnded message");
             }
         }
-        let oldest_running = self.buffers.values().map(|b| b.order).min().unwrap_or(u64::MAX);
-        self.send_ended_before(oldest_running);
     }
 
-    /// Queues, in order, the ended episodes that started before episode `order`.
-    fn send_ended_before(&mut self, order: u64) {
-        while let Some(entry) = self.ended.first_entry() {
-            if *entry.key() >= order {
-                break;
-            }
-            let (meta, frames) = entry.remove();
-            if !self.sink.send(meta, frames) {
-                // The writer stopped on an error (see `error`); what is left cannot be written.
-                self.dropped += 1 + self.ended.len() as u64;
-                self.ended.clear();
-                return;
-            }
+    /// Queues the ended episode that started `order`-th for writing.
+    fn send(&mut self, order: u64, meta: EpisodeMeta, frames: EpisodeFrames) {
+        if self.sink.send(self.first_index.saturating_add(order), meta, frames) {
             self.sent += 1;
+        } else {
+            // The writer stopped on an error (see `error`): the episode cannot be written.
+            self.dropped += 1;
         }
     }
 

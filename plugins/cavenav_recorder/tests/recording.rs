@@ -135,7 +135,7 @@ fn test_app(run: &Run, writer: DatasetWriter) -> App {
     app.add_systems(SimTick, fake_crash.in_set(TickSystems::Physics));
     app.finish();
     app.cleanup();
-    let suite = Suite { name: "room".into(), source: MapSource::Fixed(room()), max_steps: 100 };
+    let suite = Suite { name: "room".into(), seed_name: None, source: MapSource::Fixed(room()), max_steps: 100 };
     app.insert_resource(EpisodePlan::new(suite, run.master_seed, (0..run.episodes).collect()));
     spawn_environments(app.world_mut(), run.envs, "expert").unwrap();
     app.world_mut().run_system_cached(start_next_episodes).unwrap();
@@ -347,4 +347,88 @@ fn dropping_the_app_writes_the_ended_episodes() {
     run_to_end(&mut app, run.episodes);
     drop(app);
     assert_eq!(Dataset::open(dir.path()).unwrap().len(), 4);
+}
+
+/// Set in the child process of the crash test: the directory it records into, then aborts.
+const CRASH_CHILD: &str = "CAVENAV_RECORDER_CRASH_CHILD";
+
+/// The crash test's child: records with 4 environments until an episode has ended while an
+/// earlier one still runs, waits until the writer thread has written every ended episode,
+/// writes their plan indices to `dir/ended.txt`, and aborts (no `finish`, no destructors).
+fn crash_child(dir: &Path) -> ! {
+    let run = Run { envs: 4, episodes: 16, ..Run::default() };
+    let writer = DatasetWriter::create_or_append(dir.join("ds"), &info(false)).unwrap();
+    let mut app = test_app(&run, writer);
+    let mut ended: Vec<u64> = Vec::new();
+    for _ in 0..10_000 {
+        app.world_mut().run_schedule(SimTick);
+        ended.extend(app.world_mut().resource_mut::<EpisodeLog>().ended.drain(..).map(|e| e.episode));
+        let running: Vec<u64> = app
+            .world_mut()
+            .query::<&Episode>()
+            .iter(app.world())
+            .filter(|e| e.status == EpisodeStatus::Running)
+            .map(|e| e.index)
+            .collect();
+        let overtaken = running.iter().any(|r| ended.iter().any(|e| e > r));
+        if ended.len() >= 5 && overtaken {
+            break;
+        }
+    }
+    for _ in 0..1000 {
+        if app.world().resource::<Recorder>().summary().episodes_pending == 0 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let text: String = ended.iter().map(|e| format!("{e}\n")).collect();
+    fs::write(dir.join("ended.txt"), text).unwrap();
+    std::process::abort();
+}
+
+#[test]
+fn a_crashed_recording_keeps_every_ended_episode_and_reads_and_appends() {
+    if let Some(dir) = std::env::var_os(CRASH_CHILD) {
+        crash_child(Path::new(&dir));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let status = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "a_crashed_recording_keeps_every_ended_episode_and_reads_and_appends", "--test-threads=1"])
+        .env(CRASH_CHILD, dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!status.success(), "the child aborts");
+    let mut ended: Vec<u64> =
+        fs::read_to_string(dir.path().join("ended.txt")).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+    ended.sort_unstable();
+    let max = *ended.last().unwrap();
+    assert!((0..max).any(|i| !ended.contains(&i)), "an episode before the last ended one was still running: {ended:?}");
+
+    // Every ended episode is there, under its plan position, and reads back (checksums too).
+    let ds = dir.path().join("ds");
+    let dataset = Dataset::open(&ds).unwrap();
+    let indices: Vec<u64> = dataset.episodes().iter().map(|r| r.episode_index).collect();
+    let plan: Vec<u64> = dataset.episodes().iter().map(|r| r.plan_index).collect();
+    assert_eq!((&indices, &plan), (&ended, &ended), "nothing ended is lost, nothing else is there");
+    for (i, record) in dataset.episodes().iter().enumerate() {
+        let frames = dataset.load_episode(i).unwrap();
+        assert_eq!(frames.f32_frame("lidar", 0).unwrap(), lidar_at(record.seed, 0));
+    }
+
+    // A second recording goes on after the highest index and leaves the index in order.
+    let (_, summary) = record(&ds, &Run { envs: 2, episodes: 2, master_seed: 99, ..Run::default() });
+    assert_eq!(summary.episodes_written, 2);
+    let dataset = Dataset::open(&ds).unwrap();
+    assert_eq!(dataset.len(), ended.len() + 2);
+    let tail: Vec<u64> = dataset.episodes()[ended.len()..].iter().map(|r| r.episode_index).collect();
+    assert_eq!(tail, [max + 1, max + 2]);
+    let text = fs::read_to_string(ds.join("meta/episodes.jsonl")).unwrap();
+    let in_file: Vec<u64> = text
+        .lines()
+        .map(|l| serde_json::from_str::<cavenav_recorder::EpisodeRecord>(l).unwrap().episode_index)
+        .collect();
+    assert!(in_file.windows(2).all(|w| w[0] < w[1]), "{in_file:?}");
+    assert!(fs::read_dir(ds.join("data")).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.')));
 }

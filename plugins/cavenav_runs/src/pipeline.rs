@@ -254,10 +254,7 @@ impl PipelineReport {
 /// Runs the whole method as `spec` says; `progress` hears a note at every stage, then the
 /// tasks of each stage.
 pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<PipelineReport> {
-    ensure!(spec.episodes >= 1, "episodes must be at least 1");
-    check_lr("lr", spec.lr)?;
-    check_lr("dagger lr", spec.dagger_lr)?;
-    check_noise(spec.noise)?;
+    spec.check()?;
     let started = Instant::now();
     prepare_out(&spec.out)?;
     let layout = Layout::new(&spec.out);
@@ -403,18 +400,75 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
     Ok(report)
 }
 
-/// Creates `out`, clearing the artefacts of an earlier run there (datasets are appended to,
-/// so stale ones would mix into this run).
+impl PipelineSpec {
+    /// Checks every setting before anything is written: the counts, the rates, the preset, every
+    /// suite (evaluation, demonstrations, rollouts) and the model config.
+    pub fn check(&self) -> Result<()> {
+        ensure!(self.episodes >= 1, "episodes must be at least 1");
+        ensure!(self.envs >= 1, "envs must be at least 1");
+        ensure!(self.epochs >= 1, "epochs must be at least 1");
+        ensure!(self.dagger_epochs >= 1, "dagger epochs must be at least 1");
+        ensure!(self.batch >= 1, "batch must be at least 1");
+        check_lr("lr", self.lr)?;
+        check_lr("dagger lr", self.dagger_lr)?;
+        check_noise(self.noise)?;
+        let preset = crate::assets::load_preset(&self.preset)?;
+        crate::suites::resolve_suites(&self.suites, &preset)?;
+        for (what, counts) in [("demonstrations", &self.demos), ("rollouts", &self.rollouts)] {
+            for (suite, _) in &counts.0 {
+                crate::suites::resolve_suite(suite, &preset).with_context(|| format!("the {what}"))?;
+            }
+        }
+        crate::train::load_model_config(&self.model_config)?;
+        Ok(())
+    }
+}
+
+/// The file the pipeline leaves in its output folder: the datasets under `data/` are a
+/// pipeline's, and a later run there may replace them.
+const MARKER: &str = ".cavenav-pipeline";
+
+/// Creates `out`, replacing the datasets of an earlier pipeline run there (datasets are
+/// appended to, so stale ones would mix into this run). Only what a pipeline wrote goes: the
+/// files of its two datasets, in a folder it marked; anything else in the way stops the run.
 fn prepare_out(out: &Path) -> Result<()> {
     ensure!(!out.is_file(), "output {} is a file; give a folder", out.display());
-    let data = out.join("data");
-    if data.exists() {
-        std::fs::remove_dir_all(&data).map_err(io(format!("cannot clear {}", data.display())))?;
+    let layout = Layout::new(out);
+    let marked = out.join(MARKER).is_file();
+    for dir in [&layout.demos, &layout.dagger_data] {
+        if !dir.exists() {
+            continue;
+        }
+        ensure!(
+            marked && dir.join("meta/info.json").is_file(),
+            "{} exists but no pipeline run made it: remove it, or give another output folder",
+            dir.display()
+        );
+        remove_dataset(dir)?;
     }
     std::fs::create_dir_all(out).map_err(io(format!("cannot create the output folder {}", out.display())))?;
-    let probe = out.join(format!(".probe-{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(io(format!("cannot write in the output folder {}", out.display())))?;
-    let _ = std::fs::remove_file(probe);
+    std::fs::write(out.join(MARKER), b"cavenav pipeline output: data/demos and data/dagger are its datasets\n")
+        .map_err(io(format!("cannot write in the output folder {}", out.display())))?;
+    Ok(())
+}
+
+/// Removes a dataset's own files (its metadata and chunks) and then its folders, when empty.
+fn remove_dataset(dir: &Path) -> Result<()> {
+    for sub in ["meta", "data"] {
+        let Ok(entries) = std::fs::read_dir(dir.join(sub)) else { continue };
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let ours = matches!(name.as_str(), "info.json" | "episodes.jsonl")
+                || (name.starts_with("chunk-") && name.ends_with(".safetensors"))
+                || name.starts_with(".tmp-")
+                || name.contains(".tmp-");
+            if ours {
+                std::fs::remove_file(entry.path()).map_err(io(format!("cannot clear {}", entry.path().display())))?;
+            }
+        }
+        let _ = std::fs::remove_dir(dir.join(sub));
+    }
+    let _ = std::fs::remove_dir(dir);
     Ok(())
 }
 

@@ -199,7 +199,46 @@ impl EvalReport {
         if schema != REPORT_SCHEMA as u64 {
             return Err(ReportError::Schema { path: PathBuf::from("<text>"), found: schema });
         }
-        serde_json::from_value(value).map_err(|e| not_a_report(e.to_string()))
+        let report: Self = serde_json::from_value(value).map_err(|e| not_a_report(e.to_string()))?;
+        report.check().map_err(not_a_report)?;
+        Ok(report)
+    }
+
+    /// Refuses what no run can write: a summary that is not its episodes' (an edited success
+    /// rate, an interval out of [0, 1]), an episode beyond the run's count or listed twice, steps
+    /// beyond the step limit, a distance that is not a finite non-negative number.
+    pub fn check(&self) -> Result<(), String> {
+        if self.shard.is_some_and(|s| Shard::new(s.index, s.count).is_err()) {
+            return Err(format!("impossible shard {}", describe(self.shard)));
+        }
+        for suite in &self.suites {
+            let name = &suite.summary.name;
+            let mut seen = std::collections::BTreeSet::new();
+            for r in &suite.results {
+                let bad = |what: String| Err(format!("suite {name}, episode {}: {what}", r.episode));
+                if r.episode >= self.episodes {
+                    return bad(format!("beyond the run's {} episodes", self.episodes));
+                }
+                if !seen.insert(r.episode) {
+                    return bad("listed twice".into());
+                }
+                if r.steps > suite.max_steps {
+                    return bad(format!("{} steps, beyond the step limit {}", r.steps, suite.max_steps));
+                }
+                if !(r.distance.is_finite() && r.distance >= 0.0) {
+                    return bad(format!("distance {}", r.distance));
+                }
+            }
+            let recomputed = SuiteReport::new(name, suite.max_steps, suite.results.clone());
+            if !same_summary(&recomputed.summary, &suite.summary) {
+                return Err(format!(
+                    "suite {name}: its summary is not that of its episodes (success {} for {} goals in {} episodes): \
+                     the file was edited",
+                    suite.summary.success_rate, recomputed.summary.outcomes.goal, recomputed.summary.episodes
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The driver as a label: the name, and the network for `policy`.
@@ -619,6 +658,26 @@ fn percent(p: f64) -> String {
 
 fn interval(ci: [f64; 2]) -> String {
     format!("{:.1}–{:.1}%", 100.0 * ci[0], 100.0 * ci[1])
+}
+
+/// Whether two summaries agree: counts exactly, figures to 1e-9 (JSON may round a float's last
+/// bit).
+fn same_summary(a: &SuiteSummary, b: &SuiteSummary) -> bool {
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    let close_opt = |x: Option<f64>, y: Option<f64>| match (x, y) {
+        (Some(x), Some(y)) => close(x, y),
+        (x, y) => x.is_none() && y.is_none(),
+    };
+    a.name == b.name
+        && a.episodes == b.episodes
+        && a.outcomes == b.outcomes
+        && a.oscillating_timeouts == b.oscillating_timeouts
+        && close(a.success_rate, b.success_rate)
+        && close(a.ci95[0], b.ci95[0])
+        && close(a.ci95[1], b.ci95[1])
+        && close(a.mean_distance, b.mean_distance)
+        && close_opt(a.mean_steps_success, b.mean_steps_success)
+        && close_opt(a.median_steps_success, b.median_steps_success)
 }
 
 /// Text made safe for a Markdown table cell.

@@ -3,8 +3,8 @@
 
 use crate::error::bail;
 use crate::{Context, Result};
-use cavenav_core::Preset;
-use cavenav_world::{Generator, MapSource, Suite};
+use cavenav_core::{CaveMap, Preset};
+use cavenav_world::{name_hash, Generator, MapFileProblem, MapSource, Suite, WorldError};
 use std::path::Path;
 
 use crate::assets;
@@ -21,52 +21,70 @@ pub const SUITE_NAMES: &[&str] = &["test1", "test2", "test3", "random", "caves",
 /// `approach` (a fresh winding map per episode, the agent started a short drive from the goal
 /// facing a random way: demonstrations of the last stretch), or the path of a map file (`.txt`
 /// or `.png`), used as a fixed map.
+///
+/// A map file's suite is named by the file's name and the hash of its contents
+/// (`maze.txt#0123abcd4567ef89`), and its episodes are seeded from the contents alone: the same
+/// map gives the same episodes wherever it is and however its path is spelled. A map is
+/// checked before any episode (`cavenav_world::check_map`): a start whose body touches a wall,
+/// no room for the body, a goal the body cannot reach are errors naming the file.
 pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
-    let fixed = |map, name: &str| Suite {
-        name: name.to_string(),
-        source: MapSource::Fixed(map),
-        max_steps: preset.episode.max_steps,
-    };
+    let generated = |source, max_steps| Suite { name: name.into(), seed_name: None, source, max_steps };
     if let Some((_, text)) = assets::MAPS.iter().find(|(n, _)| *n == name) {
         let map = cavenav_world::parse_text(text, &format!("built-in map `{name}`"))?;
-        return checked(fixed(map, name), preset);
+        let suite = Suite {
+            name: name.into(),
+            seed_name: None,
+            source: MapSource::Fixed(map),
+            max_steps: preset.episode.max_steps,
+        };
+        return checked(suite, preset, &format!("built-in map `{name}`"));
     }
     match name {
-        "random" => {
-            return Ok(Suite {
-                name: name.into(),
-                source: MapSource::Generated(Generator::Winding),
-                max_steps: preset.episode.max_steps,
-            });
-        }
+        "random" => return Ok(generated(MapSource::Generated(Generator::Winding), preset.episode.max_steps)),
         "approach" => {
-            return Ok(Suite {
-                name: name.into(),
-                source: MapSource::Approach(Generator::Winding),
-                max_steps: preset.episode.max_steps.min(APPROACH_MAX_STEPS),
-            });
+            let max_steps = preset.episode.max_steps.min(APPROACH_MAX_STEPS);
+            return Ok(generated(MapSource::Approach(Generator::Winding), max_steps));
         }
-        "caves" => {
-            return Ok(Suite {
-                name: name.into(),
-                source: MapSource::Generated(Generator::Caves),
-                max_steps: preset.caves.max_steps,
-            });
-        }
+        "caves" => return Ok(generated(MapSource::Generated(Generator::Caves), preset.caves.max_steps)),
         _ => {}
     }
     let path = Path::new(name);
     if path.extension().is_some() && path.exists() {
         let map = cavenav_world::load_map(path)?;
-        return checked(fixed(map, name), preset);
+        let hash = format!("{:016x}", name_hash(&cavenav_world::to_text(&map)));
+        let file = path.file_name().map_or_else(|| name.to_string(), |f| f.to_string_lossy().into_owned());
+        let suite = Suite {
+            name: format!("{file}#{hash}"),
+            seed_name: Some(format!("map:{hash}")),
+            source: MapSource::Fixed(map),
+            max_steps: preset.episode.max_steps,
+        };
+        return checked(suite, preset, name);
     }
     bail!("no suite `{name}`: choose from {} or give the path of a map file (.txt or .png)", SUITE_NAMES.join(", "))
 }
 
-/// A fixed map must leave the goal somewhere to go.
-fn checked(suite: Suite, preset: &Preset) -> Result<Suite> {
+/// A fixed map must host an episode: checked before any episode runs. A goal that the world's
+/// cell-centre test calls unreachable is asked of the oracle's finer planner too, which passes
+/// gaps the body clears only off a cell centre.
+fn checked(suite: Suite, preset: &Preset, file: &str) -> Result<Suite> {
+    let MapSource::Fixed(map) = &suite.source else { return Ok(suite) };
+    match cavenav_world::check_map(map, preset, file) {
+        Ok(_) => {}
+        Err(WorldError::MapFile { problem: MapFileProblem::GoalUnreachable { .. }, .. })
+            if planner_reaches_goal(map, preset) => {}
+        Err(e) => return Err(e.into()),
+    }
     suite.setup(preset, 0, 0).with_context(|| format!("map of suite `{}` cannot host an episode", suite.name))?;
     Ok(suite)
+}
+
+/// Whether the oracle's planner finds a path of the bare body to the map's goal, on its finest
+/// lattice.
+fn planner_reaches_goal(map: &CaveMap, preset: &Preset) -> bool {
+    let settings =
+        cavenav_drivers::PlanSettings { radius: preset.agent.radius, margin: 0.0, goal_reach: 0.0, subdivisions: 8 };
+    cavenav_drivers::plan_path(map, map.start, &settings).is_ok()
 }
 
 /// Resolves every suite of `list`, refusing duplicates and an empty list.

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cavenav_core::{Action, FeatureSpec, Progress};
-use cavenav_policy::{Checkpoint, ModelConfig, PolicyNet};
+use cavenav_policy::{Checkpoint, CheckpointLock, ModelConfig, PolicyNet};
 use cavenav_recorder::Dataset;
 use cavenav_train::{train_epoch, EpochMetrics, EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError};
 
@@ -119,6 +119,9 @@ pub fn train_cached(spec: &TrainSpec, cache: &mut FrameCache, progress: &dyn Pro
     check_class_weights(&spec.class_weights)?;
     ensure!((0.0..1.0).contains(&spec.val), "val must be in [0, 1) (a share of the episodes), not {}", spec.val);
     let outputs = Outputs::new(&spec.out)?;
+    // One writer per checkpoint: a second `train` into the same file is refused, not raced.
+    let lock = CheckpointLock::acquire(&spec.out)?;
+    check_distinct(&spec.data)?;
     let init = spec
         .init
         .as_deref()
@@ -190,7 +193,7 @@ pub fn train_cached(spec: &TrainSpec, cache: &mut FrameCache, progress: &dyn Pro
         config.num_params()?,
     ));
     let mut trainer =
-        Trainer { spec, frames, split: &split, outputs: &outputs, history: Vec::new(), curve: Vec::new() };
+        Trainer { spec, frames, split: &split, outputs: &outputs, lock: &lock, history: Vec::new(), curve: Vec::new() };
     for epoch in 1..=spec.epochs {
         trainer.epoch(&mut net, epoch, progress)?;
     }
@@ -225,6 +228,20 @@ pub(crate) fn check_class_weights(weights: &[f32]) -> Result<()> {
     cavenav_policy::check_class_weights(weights, Action::ALL.len()).map_err(|_| {
         Error::Invalid(format!("class weights must be three positive numbers (forward,left,right), not {weights:?}"))
     })
+}
+
+/// The same dataset named twice would train on its own validation episodes (each copy splits
+/// on its own): refused, whatever the spelling of the paths.
+fn check_distinct(dirs: &[PathBuf]) -> Result<()> {
+    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::new();
+    for dir in dirs {
+        let real = dir.canonicalize().unwrap_or_else(|_| dir.clone());
+        if let Some((_, first)) = seen.iter().find(|(r, _)| *r == real) {
+            bail!("dataset {} is named twice (also as {}): give each dataset once", dir.display(), first.display());
+        }
+        seen.push((real, dir));
+    }
+    Ok(())
 }
 
 /// The dataset directories, comma-separated.
@@ -324,6 +341,7 @@ struct Trainer<'a> {
     frames: &'a Frames,
     split: &'a Split,
     outputs: &'a Outputs,
+    lock: &'a CheckpointLock,
     history: Vec<EpochMetrics>,
     /// (fractional epoch, mean loss of a window of steps) for the plot.
     curve: Vec<(f64, f64)>,
@@ -410,7 +428,7 @@ impl Trainer<'_> {
 
     fn write_outputs(&self, net: &PolicyNet) -> Result<()> {
         let provenance = self.provenance();
-        net.save(&self.outputs.checkpoint, &provenance)?;
+        net.save_locked(self.lock, &provenance)?;
         let metrics = MetricsFile {
             checkpoint: self.outputs.checkpoint.display().to_string(),
             provenance: &provenance,

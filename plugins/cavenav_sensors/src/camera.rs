@@ -1,26 +1,40 @@
 //! The first-person camera: one ray per image column, drawn as a vertical wall slice over a fixed
-//! floor/ceiling gradient (the authors' pygame ray caster, in cells).
+//! floor/ceiling gradient: the authors' `virtualcamera.py` in cells, with their integer
+//! conventions.
 //!
 //! # The image, exactly
-//! Row-major `height x width x RGB`, `u8`. All arithmetic is `f32`; every value becomes a byte
-//! through [`to_u8`]: `floor(v + 0.5)` clamped to `[0, 255]` (round half up; not the GPU's
-//! round-half-to-even).
+//! Row-major `height x width x RGB`, `u8`. The rays are `f32` ([`crate::ray`]); the values drawn
+//! from them follow the authors' Python formulas in `f64`, on the settings read as the decimals
+//! the preset wrote ([`decimal`]: `12.4`, not the `f32` `12.3999996`). In the authors' pixels
+//! (1 cell = 10 px) the `paper` preset's `12.4` and `86.8` are their `124` and `868`, and its
+//! images are theirs for every ray distance (`tests/authors_camera.rs` checks every step); what
+//! remains different is the rays themselves (the exact `f32` caster, `f32` directions and
+//! cosines) and the row-major layout.
 //! - Column `c` looks along `rotate(direction_deg(heading), direction_deg(o_c))` with
 //!   `o_c = fan_offset_deg(c, width, fov)` (`-fov/2 + c * (fov / (width - 1))`, column 0
 //!   leftmost); see [`crate::ray`] for the caster and its rules.
-//! - A column whose ray hits a wall or the goal at distance `d` (along the ray, capped at the
-//!   max range) gets a slice: perpendicular distance `p = cos(o_c) * d` with `cos(o_c)` the `x`
-//!   of the offset's unit vector; slice height `h = wall_scale / p` rows (`+inf` at `p = 0`);
-//!   half height `k = min(floor(h / 2 + 0.5), height)` ([`slice_half_height`]), so the slice is
-//!   `2 k` rows: `height/2 - k .. height/2 + k` (integer `height/2`), clipped to the image
-//!   ([`slice_rows`]).
-//! - Slice colour: `s = to_u8(255 * (1 - d / max_range))` ([`shade`]), grey `[s, s, s]` for a
-//!   wall (white when close), `[s, 0, 0]` for the goal.
-//! - A column whose ray hits nothing within range draws no slice: its shade would be
-//!   `255 * (1 - 1) = 0`, and the background shows instead.
+//! - A ray that hits a wall or the goal has its distance `d` along the ray. A ray that hits
+//!   nothing within range still draws a slice, black, at `d = max_range` (the `f64` decimal:
+//!   the authors' 124 px), which covers background rows in the outer columns.
+//! - Slice: perpendicular distance `p = cos(o_c) * d`, with `cos(o_c)` the `x` of the offset's
+//!   unit vector; half height `k = round(wall_scale / p / 2)` rounded half to even (Python's
+//!   `round`; `+inf` at `p = 0`), at most `ceil(height / 2)` ([`slice_half_height`]): the
+//!   authors' `int(round((868 / perp) / 2) * 2)` rows. Rows `height/2 - k .. height/2 + k`
+//!   (integer `height/2`), clipped to the image ([`slice_rows`]).
+//! - Slice colour: `s = trunc(255 - 255 * d / max_range)` ([`shade`]: the authors store it into
+//!   an integer array, truncating toward zero), grey `[s, s, s]` for a wall (white when close)
+//!   and for no hit (`s = 0`), `[s, 0, 0]` for the goal.
 //! - Background, floor and ceiling alike ([`background_value`]): with `e` the edge value, `n`
 //!   the gradient rows and `r' = min(r, height - 1 - r)` the distance of row `r` from the nearer
-//!   edge, `to_u8(e * (1 - r' / n))` for `r' < n`, else `0`.
+//!   edge, `trunc(e * (1 - r' / n))` for `r' < n`, else `0` (the authors' `int(100 * (1 - r' /
+//!   28))`).
+//!
+//! # Steps instead of arithmetic
+//! The shade and, per column, the half height fall in steps as `d` grows (every rounding above is
+//! monotonic). [`CameraRenderer::new`] finds each step once, in `f64`: the largest `f32` distance
+//! that still gets at least that value. Rendering counts the steps at or beyond `d`: comparisons
+//! of `f32`s, which a GPU (without `f64`) does bit for bit. The misses' half heights and the
+//! background rows are tables too.
 
 use std::ops::Range;
 
@@ -33,27 +47,32 @@ use crate::ray::{cast_ray_dir, direction_deg, fan_offset_deg, rotate};
 /// Most pixels along either side of an image.
 pub const MAX_CAMERA_SIDE: u32 = 4096;
 
-/// The byte for a channel value: `floor(v + 0.5)` clamped to `[0, 255]` (NaN gives 0).
-#[inline]
-pub fn to_u8(v: f32) -> u8 {
-    // `as` truncates towards zero and saturates (NaN to 0): for `v + 0.5 >= 0` that is the
-    // floor, below it the clamp. No `floor` call (a libm call on baseline x86-64).
-    (v + 0.5) as u8
+/// A setting as the decimal the preset wrote, in `f64`: the shortest decimal that reads back as
+/// `v` (Rust's `Display`), so `12.4f32` (`12.3999996...`) gives `12.4`.
+pub fn decimal(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
 }
 
-/// Brightness of a slice at distance `d` along the ray: `to_u8(255 * (1 - d / max_range))`.
+/// The authors' slice brightness for a ray of length `d` (cells):
+/// `trunc(255 - 255 * d / max_range)` in `f64`, clamped to `[0, 255]`.
 #[inline]
-pub fn shade(d: f32, max_range: f32) -> u8 {
-    to_u8(255.0 * (1.0 - d / max_range))
+pub fn shade(d: f64, max_range: f64) -> u8 {
+    // `as` truncates toward zero and saturates (NaN to 0), like the authors' integer array.
+    (255.0 - 255.0 * d / max_range) as u8
 }
 
-/// Half the slice height, in rows, for perpendicular distance `p`:
-/// `min(floor(wall_scale / p / 2 + 0.5), height)`, so the slice is `2 * round(h / 2)` rows.
+/// The half height from which a slice covers every row of the image: `ceil(height / 2)`.
 #[inline]
-pub fn slice_half_height(wall_scale: f32, p: f32, height: u32) -> u32 {
-    let rows = wall_scale / p;
-    // Truncating, saturating `as` (see `to_u8`): +inf at `p = 0` becomes `u32::MAX`, then `height`.
-    ((0.5 * rows + 0.5) as u32).min(height)
+pub fn full_half_height(height: u32) -> u32 {
+    height - height / 2
+}
+
+/// The authors' half slice height, in rows, for perpendicular distance `p` (cells):
+/// `round(wall_scale / p / 2)` in `f64`, half to even, at most [`full_half_height`].
+#[inline]
+pub fn slice_half_height(wall_scale: f64, p: f64, height: u32) -> u32 {
+    // Saturating `as`: +inf at `p = 0` becomes `u32::MAX`, then the full height.
+    ((wall_scale / p / 2.0).round_ties_even() as u32).min(full_half_height(height))
 }
 
 /// The rows a slice of half height `half` covers: `height/2 - half .. height/2 + half`, clipped.
@@ -63,29 +82,82 @@ pub fn slice_rows(half: u32, height: u32) -> Range<u32> {
     centre.saturating_sub(half)..centre.saturating_add(half).min(height)
 }
 
-/// Background grey of row `row` (from the top): `edge` at the top and bottom rows, falling
-/// linearly to 0 over `rows` rows, 0 in the middle band.
+/// Background grey of row `row` (from the top): `trunc(edge * (1 - r' / rows))` in `f64` with
+/// `r'` the row's distance from the nearer edge, 0 from `rows` rows in.
 #[inline]
-pub fn background_value(row: u32, height: u32, edge: f32, rows: u32) -> u8 {
+pub fn background_value(row: u32, height: u32, edge: f64, rows: u32) -> u8 {
     let from_edge = row.min(height.saturating_sub(1).saturating_sub(row));
     if from_edge < rows {
-        to_u8(edge * (1.0 - from_edge as f32 / rows as f32))
+        (edge * (1.0 - f64::from(from_edge) / f64::from(rows))) as u8
     } else {
         0
     }
+}
+
+/// The step of a value that falls as the distance grows: the largest `f32` in `[0, max]` at which
+/// `reaches` holds. `reaches` holds at 0 and, once false, stays false; `guess`, close to the
+/// step, keeps the search short (a few evaluations).
+fn last_step(guess: f64, max: f32, reaches: impl Fn(f32) -> bool) -> f32 {
+    // The bits of non-negative `f32`s are in the order of their values.
+    let at = |bits: u32| reaches(f32::from_bits(bits));
+    let top = max.to_bits();
+    if at(top) {
+        return max;
+    }
+    // Bracket the step from the guess with widening gaps (`lo` reaches, `hi` does not), then
+    // bisect. `max` before `min`: a NaN guess becomes 0.
+    let guess = (guess as f32).max(0.0).min(max).to_bits();
+    let (mut lo, mut hi) = (guess, guess);
+    let mut gap = 1u32;
+    if at(guess) {
+        loop {
+            hi = lo.saturating_add(gap).min(top);
+            if !at(hi) {
+                break;
+            }
+            lo = hi;
+            gap = gap.saturating_mul(2);
+        }
+    } else {
+        loop {
+            lo = hi.saturating_sub(gap);
+            if lo == 0 || at(lo) {
+                break;
+            }
+            hi = lo;
+            gap = gap.saturating_mul(2);
+        }
+    }
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if at(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    f32::from_bits(lo)
+}
+
+/// How many of the falling `steps` are at or beyond `d`: the value at `d`.
+#[inline]
+fn steps_reached(steps: &[f32], d: f32) -> u32 {
+    steps.partition_point(|&s| d <= s) as u32
 }
 
 /// Columns rendered together: their slices are gathered into small stack tables, then the image
 /// is written row by row (contiguous bytes, a branch-free select the compiler vectorises).
 const COLUMN_BLOCK: usize = 64;
 
-/// A camera ready to render: its settings, each column's offset unit vector and the background
-/// column (the grey value of each row), computed once.
+/// A camera ready to render: its settings and tables, computed once (see the module doc).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraRenderer {
     settings: CameraSettings,
     columns: Vec<Vec2>,
     background: Vec<u8>,
+    shade_steps: Vec<f32>,
+    half_steps: Vec<f32>,
+    miss_halves: Vec<u32>,
 }
 
 impl CameraRenderer {
@@ -105,10 +177,27 @@ impl CameraRenderer {
         if !(0.0..=255.0).contains(&s.background_edge) {
             return Err(SensorError::invalid("camera.background_edge", s.background_edge, "must be 0..=255"));
         }
-        let columns = (0..s.width).map(|c| direction_deg(fan_offset_deg(c, s.width, s.fov_deg))).collect();
-        let background =
-            (0..s.height).map(|r| background_value(r, s.height, s.background_edge, s.background_rows)).collect();
-        Ok(Self { settings: s.clone(), columns, background })
+        let (range, scale, edge) = (decimal(s.max_range), decimal(s.wall_scale), decimal(s.background_edge));
+        let columns: Vec<Vec2> = (0..s.width).map(|c| direction_deg(fan_offset_deg(c, s.width, s.fov_deg))).collect();
+        let background = (0..s.height).map(|r| background_value(r, s.height, edge, s.background_rows)).collect();
+        let shade_steps = (1..=255u32)
+            .map(|k| {
+                let guess = range * f64::from(255 - k) / 255.0;
+                last_step(guess, s.max_range, |d| u32::from(shade(f64::from(d), range)) >= k)
+            })
+            .collect();
+        let full = full_half_height(s.height);
+        let mut half_steps = Vec::with_capacity(columns.len() * full as usize);
+        for offset in &columns {
+            // Positive: the field of view is under 180 degrees.
+            let cos = f64::from(offset.x);
+            half_steps.extend((1..=full).map(|k| {
+                let guess = scale / (cos * f64::from(2 * k - 1));
+                last_step(guess, s.max_range, |d| slice_half_height(scale, cos * f64::from(d), s.height) >= k)
+            }));
+        }
+        let miss_halves = columns.iter().map(|o| slice_half_height(scale, f64::from(o.x) * range, s.height)).collect();
+        Ok(Self { settings: s.clone(), columns, background, shade_steps, half_steps, miss_halves })
     }
 
     /// The settings this renderer was built from.
@@ -127,6 +216,25 @@ impl CameraRenderer {
         &self.background
     }
 
+    /// The shade's steps: entry `k - 1` is the largest distance whose [`shade`] is at least `k`,
+    /// for `k` in `1..=255` (never beyond the max range). The shade at `d` is the number of
+    /// entries `>= d`.
+    pub fn shade_steps(&self) -> &[f32] {
+        &self.shade_steps
+    }
+
+    /// The half heights' steps, column after column, [`full_half_height`] entries each: entry
+    /// `k - 1` of column `c` is the largest distance at which column `c`'s slice has a half
+    /// height of at least `k` (never beyond the max range).
+    pub fn half_steps(&self) -> &[f32] {
+        &self.half_steps
+    }
+
+    /// The half height of each column's slice when its ray hits nothing (`d = max_range`).
+    pub fn miss_halves(&self) -> &[u32] {
+        &self.miss_halves
+    }
+
     /// Renders the view from `pose` into `out`, reusing its pixel buffer.
     pub fn render(&self, map: &CaveMap, pose: &Pose, out: &mut Camera) {
         let s = &self.settings;
@@ -137,7 +245,7 @@ impl CameraRenderer {
         let heading = direction_deg(pose.heading_deg);
         // Row `r` lies in a slice of half height `k` (rows `h/2 - k .. h/2 + k`, clipped) iff
         // `|2 r + 1 - 2 (h/2)| < 2 k`: one comparison per byte against a per-row key. Per byte of
-        // a block's row span: `2 k` (0 where the ray hits nothing) and the slice colour.
+        // a block's row span: `2 k` and the slice colour.
         let centre2 = 2 * (s.height / 2) as i32;
         // With an even height, keys and background are symmetric (row `r` and `height - 1 - r`):
         // the bottom half is a mirror copy of the top half.
@@ -148,8 +256,9 @@ impl CameraRenderer {
         for (block, offsets) in self.columns.chunks(COLUMN_BLOCK).enumerate() {
             let span = offsets.len() * 3;
             for (c, offset) in offsets.iter().enumerate() {
-                let (half, rgb) = self.column_slice(map, pose.position, rotate(heading, *offset), offset.x);
-                // Half heights are at most 4096 rows: twice that fits `u16`.
+                let column = block * COLUMN_BLOCK + c;
+                let (half, rgb) = self.column_slice(map, pose.position, rotate(heading, *offset), column);
+                // Half heights are at most 2048 rows: twice that fits `u16`.
                 limit[c * 3..c * 3 + 3].fill(2 * half as u16);
                 colour[c * 3..c * 3 + 3].copy_from_slice(&rgb);
             }
@@ -172,15 +281,16 @@ impl CameraRenderer {
         }
     }
 
-    /// The half height and colour of one column's slice (half height 0 where the ray hits
-    /// nothing).
+    /// The half height and colour of column `column`'s slice (black, at the max range, where the
+    /// ray hits nothing).
     #[inline]
-    fn column_slice(&self, map: &CaveMap, origin: Vec2, dir: Vec2, cos_offset: f32) -> (u32, [u8; 3]) {
-        let s = &self.settings;
-        let ray = cast_ray_dir(map, origin, dir, s.max_range);
-        let Some(hit) = ray.hit else { return (0, [0; 3]) };
-        let half = slice_half_height(s.wall_scale, cos_offset * ray.distance, s.height);
-        let v = shade(ray.distance, s.max_range);
+    fn column_slice(&self, map: &CaveMap, origin: Vec2, dir: Vec2, column: usize) -> (u32, [u8; 3]) {
+        let ray = cast_ray_dir(map, origin, dir, self.settings.max_range);
+        let Some(hit) = ray.hit else { return (self.miss_halves[column], [0; 3]) };
+        let full = full_half_height(self.settings.height) as usize;
+        let half = steps_reached(&self.half_steps[column * full..(column + 1) * full], ray.distance);
+        // At most 255 steps.
+        let v = steps_reached(&self.shade_steps, ray.distance) as u8;
         let rgb = if hit.kind == Cell::Goal { [v, 0, 0] } else { [v, v, v] };
         (half, rgb)
     }
@@ -202,11 +312,15 @@ mod tests {
         CameraSettings::default()
     }
 
-    fn render(map: &CaveMap, x: f32, y: f32, heading: f32) -> Camera {
+    fn render_with(s: &CameraSettings, map: &CaveMap, x: f32, y: f32, heading: f32) -> Camera {
         let mut out = Camera::default();
         let pose = Pose { position: Vec2::new(x, y), heading_deg: heading };
-        render_camera(map, &pose, &paper(), &mut out).unwrap();
+        render_camera(map, &pose, s, &mut out).unwrap();
         out
+    }
+
+    fn render(map: &CaveMap, x: f32, y: f32, heading: f32) -> Camera {
+        render_with(&paper(), map, x, y, heading)
     }
 
     /// A 40 x 40 map whose only wall is the column `x`.
@@ -219,65 +333,22 @@ mod tests {
     }
 
     #[test]
-    fn background_rows_have_the_paper_values() {
-        // Nothing within range in an open map: the whole image is background.
-        let img = render(&map_with(100, 100, &[]), 50.0, 50.0, 0.0);
-        assert_eq!((img.width, img.height, img.pixels.len()), (64, 64, 64 * 64 * 3));
-        let want = |r: u32| -> u8 {
-            let k = r.min(63 - r) as f64;
-            if k < 28.0 {
-                (100.0 * (1.0 - k / 28.0) + 0.5).floor() as u8
-            } else {
-                0
-            }
-        };
-        for r in 0..64 {
-            for c in 0..64 {
-                assert_eq!(img.pixel(c, r), [want(r); 3], "row {r} col {c}");
+    fn slice_heights_round_half_to_even() {
+        // One column straight ahead (cos 0 = 1), a wall 1 cell away: wall_scale / p is exactly
+        // 21, half of it 10.5 rounds to 10 (not 11), so 20 rows; 23 gives 11.5 -> 12, 24 rows.
+        for (scale, rows) in [(21.0, 22..42), (23.0, 20..44), (86.8, 0..64)] {
+            let s = CameraSettings { width: 1, wall_scale: scale, ..paper() };
+            let img = render_with(&s, &wall_column(25), 24.0, 20.5, 0.0);
+            for r in 0..64 {
+                assert_eq!(img.pixel(0, r)[0] == shade(1.0, 12.4), rows.contains(&r), "scale {scale}, row {r}");
             }
         }
-        // Spot values: edges 100, one in 96 (96.43), row 27 is 4 (3.57), the middle band black.
-        assert_eq!([want(0), want(1), want(27), want(28), want(35), want(36), want(63)], [100, 96, 4, 0, 0, 4, 100]);
-    }
-
-    #[test]
-    fn slice_heights_follow_wall_scale_over_perpendicular_distance() {
-        // A wall face perpendicular to the heading at D cells: every column's perpendicular
-        // distance is D, so every slice is 2 * round(86.8 / D / 2) rows centred on row 32 (the
-        // authors' 868 / (10 D) px). Columns whose ray is longer than 12.4 show no slice.
-        for (d, rows) in [(4.5f32, 22..42), (2.0, 10..54), (8.0, 27..37), (0.5, 0..64)] {
-            let half = (86.8 / d as f64 / 2.0).round() as u32;
-            assert_eq!(32u32.saturating_sub(half)..(32 + half).min(64), rows, "hand-computed rows, D = {d}");
-            let img = render(&wall_column(25), 25.0 - d, 20.5, 0.0);
-            let bg = |r| [background_value(r, 64, 100.0, 28); 3];
-            for c in 0..64 {
-                let o = (-60.0 + c as f64 * 120.0 / 63.0).to_radians();
-                let hit = d as f64 / o.cos() <= 12.4;
-                let slice = img.pixel(c, 32);
-                for r in 0..64 {
-                    let want = if hit && rows.contains(&r) { slice } else { bg(r) };
-                    assert_eq!(img.pixel(c, r), want, "D = {d}, column {c}, row {r}");
-                }
-                assert_eq!(slice == bg(32), !hit, "D = {d}, column {c} has a slice iff in range");
-            }
-        }
-    }
-
-    #[test]
-    fn slice_colours_follow_the_raw_distance() {
-        // Column c at offset o_c sees the face x = 25 at d = 4.5 / cos(o_c): grey
-        // 255 * (1 - d / 12.4), brighter in the middle than at the edges.
-        let img = render(&wall_column(25), 20.5, 20.5, 0.0);
-        for c in 0..64u32 {
-            let o = (-60.0 + c as f64 * 120.0 / 63.0).to_radians();
-            let d = 4.5 / o.cos();
-            let exact = 255.0 * (1.0 - d / 12.4);
-            let px = img.pixel(c, 32);
-            assert!((px[0] as f64 - exact).abs() <= 0.5 + 1e-3, "column {c}: {px:?} vs {exact}");
-            assert!(px[0] == px[1] && px[1] == px[2]);
-        }
-        assert!(img.pixel(31, 32)[0] > img.pixel(0, 32)[0]);
-        assert_eq!(img.pixel(0, 32), img.pixel(63, 32), "symmetric about the heading");
+        assert_eq!(slice_half_height(21.0, 1.0, 64), 10);
+        assert_eq!(slice_half_height(23.0, 1.0, 64), 12);
+        assert_eq!(slice_half_height(5.0, 1.0, 64), 2);
+        assert_eq!(slice_half_height(86.8, 4.5, 64), 10);
+        assert_eq!(slice_half_height(86.8, 0.0, 64), 32);
+        assert_eq!(slice_half_height(86.8, 0.0, 7), 4);
     }
 
     #[test]
@@ -291,9 +362,9 @@ mod tests {
         let red = (0..64).filter(|&c| img.pixel(c, 32)[1] == 0 && img.pixel(c, 32)[0] > 0).count();
         assert!(red >= 2, "the goal fills some middle columns");
         for c in [31u32, 32] {
-            let [r, g, b] = img.pixel(c, 32);
-            assert_eq!((g, b), (0, 0));
-            assert!(r.abs_diff(shade(3.5, 12.4)) <= 1, "{r}");
+            let offset = direction_deg(fan_offset_deg(c, 64, 120.0));
+            let d = cast_ray_dir(&m, Vec2::new(20.5, 20.5), offset, 12.4).distance;
+            assert_eq!(img.pixel(c, 32), [shade(f64::from(d), 12.4), 0, 0]);
         }
         // Grey wall at the edges.
         let [r, g, b] = img.pixel(0, 32);
@@ -302,30 +373,69 @@ mod tests {
 
     #[test]
     fn touching_a_wall_fills_the_column_white() {
-        // On the face x = 25, looking east: d = 0 in the middle column, slice height infinite.
+        // On the face x = 25, looking east: d = 1e-6 in the middle columns, 255 * (1 - 8e-8)
+        // truncates to 254.
         let img = render(&wall_column(25), 25.0 - 1e-6, 20.5, 0.0);
         for r in 0..64 {
-            assert!(img.pixel(31, r)[0] >= 254, "row {r}");
+            assert_eq!(img.pixel(31, r), [254; 3], "row {r}");
         }
         assert_eq!(shade(0.0, 12.4), 255);
         assert_eq!(shade(12.4, 12.4), 0);
-        assert_eq!(slice_half_height(86.8, 0.0, 64), 64);
+        assert_eq!(shade(13.0, 12.4), 0);
+        assert_eq!(shade(f64::NAN, 12.4), 0);
+        assert_eq!(slice_rows(10, 64), 22..42);
+        assert_eq!(slice_rows(32, 64), 0..64);
+        assert_eq!(slice_rows(3, 7), 0..6);
+        assert_eq!(slice_rows(4, 7), 0..7);
+        assert_eq!(background_value(0, 1, 100.0, 28), 100);
+        assert_eq!(decimal(12.4), 12.4);
+        assert_eq!(decimal(86.8), 86.8);
     }
 
     #[test]
-    fn exact_formulas_round_half_up() {
-        assert_eq!(to_u8(2.5), 3);
-        assert_eq!(to_u8(2.499), 2);
-        assert_eq!(to_u8(-7.0), 0);
-        assert_eq!(to_u8(300.0), 255);
-        assert_eq!(to_u8(f32::NAN), 0);
-        // h = 19.289 -> half 9.64 -> 10 rows each side; h = 21 -> half 10.5 -> 11 (half up).
-        assert_eq!(slice_half_height(86.8, 4.5, 64), 10);
-        assert_eq!(slice_half_height(21.0, 1.0, 64), 11);
-        assert_eq!(slice_rows(10, 64), 22..42);
-        assert_eq!(slice_rows(40, 64), 0..64);
-        assert_eq!(slice_rows(3, 7), 0..6);
-        assert_eq!(background_value(0, 1, 100.0, 28), 100);
+    fn steps_are_where_the_formulas_step() {
+        // Each step is the last f32 distance with at least its value: the formula holds there
+        // and fails one ulp further. The formulas fall with `d`, so the counts equal them at
+        // every distance.
+        let shapes = [
+            paper(),
+            CameraSettings { width: 33, height: 21, fov_deg: 90.0, max_range: 25.0, wall_scale: 40.0, ..paper() },
+            CameraSettings { width: 7, height: 5, max_range: 0.3, wall_scale: 0.01, ..paper() },
+            CameraSettings { width: 3, height: 400, fov_deg: 179.0, max_range: 3.3, wall_scale: 1e4, ..paper() },
+        ];
+        for s in &shapes {
+            let r = CameraRenderer::new(s).unwrap();
+            let (range, scale) = (decimal(s.max_range), decimal(s.wall_scale));
+            let check = |steps: &[f32], value: &dyn Fn(f32) -> u32| {
+                for (i, &step) in steps.iter().enumerate() {
+                    let k = i as u32 + 1;
+                    assert!((0.0..=s.max_range).contains(&step), "{s:?}: step {k} at {step}");
+                    assert!(value(step) >= k, "{s:?}: step {k} at {step}");
+                    assert!(step == s.max_range || value(step.next_up()) < k, "{s:?}: step {k} at {step}");
+                    assert_eq!(steps_reached(steps, step), value(step).min(steps.len() as u32));
+                }
+            };
+            check(r.shade_steps(), &|d| u32::from(shade(f64::from(d), range)));
+            let full = full_half_height(s.height) as usize;
+            for (c, offset) in r.column_offsets().iter().enumerate() {
+                let cos = f64::from(offset.x);
+                check(&r.half_steps()[c * full..(c + 1) * full], &|d| {
+                    slice_half_height(scale, cos * f64::from(d), s.height)
+                });
+                assert_eq!(r.miss_halves()[c], slice_half_height(scale, cos * range, s.height));
+            }
+        }
+    }
+
+    #[test]
+    fn steps_are_found_from_any_guess() {
+        let step = 3.0f32.next_up();
+        for guess in [0.0, 3.0, 3.1, 1e-30, 12.4, f64::NAN, -5.0, 1e9] {
+            assert_eq!(last_step(guess, 12.4, |d| d <= step), step, "guess {guess}");
+        }
+        assert_eq!(last_step(5.0, 12.4, |d| d == 0.0), 0.0);
+        assert_eq!(last_step(5.0, 12.4, |d| d <= 1e-40), 1e-40);
+        assert_eq!(last_step(5.0, 12.4, |_| true), 12.4);
     }
 
     #[test]
@@ -342,27 +452,24 @@ mod tests {
         assert_eq!(out, first);
     }
 
-    /// The image the module doc describes, drawn the obvious way: background everywhere, then
-    /// each column's slice over it.
+    /// The image the module doc describes, drawn the obvious way from the formulas: background
+    /// everywhere, then each column's slice over it.
     fn reference(map: &CaveMap, pose: &Pose, s: &CameraSettings) -> Vec<u8> {
         let (w, h) = (s.width as usize, s.height as usize);
+        let (range, scale) = (decimal(s.max_range), decimal(s.wall_scale));
         let mut px = vec![0u8; w * h * 3];
         for r in 0..h {
-            px[r * w * 3..(r + 1) * w * 3].fill(background_value(
-                r as u32,
-                s.height,
-                s.background_edge,
-                s.background_rows,
-            ));
+            let bg = background_value(r as u32, s.height, decimal(s.background_edge), s.background_rows);
+            px[r * w * 3..(r + 1) * w * 3].fill(bg);
         }
         let heading = direction_deg(pose.heading_deg);
         for c in 0..w {
             let offset = direction_deg(fan_offset_deg(c as u32, s.width, s.fov_deg));
             let ray = cast_ray_dir(map, pose.position, rotate(heading, offset), s.max_range);
-            let Some(hit) = ray.hit else { continue };
-            let half = slice_half_height(s.wall_scale, offset.x * ray.distance, s.height);
-            let v = shade(ray.distance, s.max_range);
-            let rgb = if hit.kind == Cell::Goal { [v, 0, 0] } else { [v, v, v] };
+            let d = if ray.hit.is_some() { f64::from(ray.distance) } else { range };
+            let half = slice_half_height(scale, f64::from(offset.x) * d, s.height);
+            let v = shade(d, range);
+            let rgb = if ray.kind() == Some(Cell::Goal) { [v, 0, 0] } else { [v, v, v] };
             for r in slice_rows(half, s.height) {
                 let i = (r as usize * w + c) * 3;
                 px[i..i + 3].copy_from_slice(&rgb);
@@ -383,6 +490,14 @@ mod tests {
             CameraSettings { width: 65, height: 7, background_rows: 5, ..paper() },
             CameraSettings { width: 1, height: 2, ..paper() },
             CameraSettings { width: 64, height: 64, background_rows: 40, fov_deg: 90.0, ..paper() },
+            CameraSettings {
+                width: 9,
+                height: 64,
+                max_range: 30.0,
+                wall_scale: 21.0,
+                background_edge: 77.7,
+                ..paper()
+            },
         ];
         for s in &shapes {
             let renderer = CameraRenderer::new(s).unwrap();

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod authors;
 mod camera;
 mod error;
 mod lidar;
@@ -7,7 +8,8 @@ mod plugin;
 pub mod ray;
 
 pub use camera::{
-    background_value, render_camera, shade, slice_half_height, slice_rows, to_u8, CameraRenderer, MAX_CAMERA_SIDE,
+    background_value, decimal, full_half_height, render_camera, shade, slice_half_height, slice_rows, CameraRenderer,
+    MAX_CAMERA_SIDE,
 };
 pub use cavenav_core::SensorReadback;
 pub use error::SensorError;

@@ -30,8 +30,9 @@
 //! matches it bit for bit if it takes the direction inputs from the CPU (the heading's
 //! [`direction_deg`] per agent and the offset tables of [`crate::LidarScanner::offsets`] and
 //! [`crate::CameraRenderer::column_offsets`]: `sin`/`cos` differ between math libraries), forbids
-//! fused multiply-adds in [`rotate`], and rounds every division correctly (`1 / |d|` here,
-//! `d / max_range` and `wall_scale / p` in the camera; WGSL's `/` is only accurate to 2.5 ulp).
+//! fused multiply-adds in [`rotate`], and rounds `1 / |d|` correctly (WGSL's `/` is only
+//! accurate to 2.5 ulp). The camera adds no arithmetic: its values come from the renderer's step
+//! tables, by `f32` comparisons.
 //!
 //! Bad input never panics or hangs: a non-finite origin lies outside the grid (so it reads as
 //! inside a wall, distance `0`); a zero or non-finite direction reports what is at the origin

@@ -8,6 +8,7 @@ mod mapper;
 mod plugin;
 mod session;
 mod trace;
+mod trace_check;
 mod trainer;
 
 pub use controls::{key_binding, legend, pad_axis_drive, pad_button_binding, Binding, Control, AXIS_THRESHOLD};
@@ -24,7 +25,11 @@ pub use session::{
     load_fitting, RecordingState, SessionConfig, SessionDriver, SessionError, SessionStatus, SessionSummary,
     SessionView, Takeover, TeleopSession,
 };
-pub use trace::{Trace, TraceError, TraceHeader, TraceRecord, TraceSession, TraceWriter, TRACE_FORMAT, TRACE_VERSION};
+pub use trace::{
+    Trace, TraceError, TraceHeader, TraceRecord, TraceSession, TraceWriter, MAX_TRACE_BYTES, MAX_TRACE_LINE,
+    TRACE_FORMAT, TRACE_VERSION,
+};
+pub use trace_check::{MAX_SESSION_EPISODES, MAX_TRACE_TICK};
 pub use trainer::{train_press, BackgroundTrainer, EpochReport, TrainSettings, TrainingResult, TrainingSet};
 
 /// The usual imports for running a teleop session.

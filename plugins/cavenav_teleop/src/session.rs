@@ -101,6 +101,12 @@ pub enum SessionError {
         /// The suite.
         suite: String,
     },
+    /// The episode limit is more than a session plans.
+    #[error("an episode limit of {episodes} is more than the {} a session plans", crate::MAX_SESSION_EPISODES)]
+    EpisodeLimit {
+        /// The limit asked for.
+        episodes: u64,
+    },
     /// A replayed trace does not fit what the session does.
     #[error("replaying the trace, tick {tick}: {message}")]
     Replay {
@@ -237,6 +243,7 @@ impl TeleopSession {
         app.finish();
         app.cleanup();
         let indices = match episodes {
+            Some(n) if n > crate::MAX_SESSION_EPISODES => return Err(SessionError::EpisodeLimit { episodes: n }),
             Some(n) => (0..n).collect(),
             None => {
                 app.insert_resource(EndlessPlan);

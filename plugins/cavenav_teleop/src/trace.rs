@@ -13,15 +13,22 @@
 //!
 //! Ticks are session ticks: one per simulation period (1 / `episode.tick_hz`), counted whether
 //! or not the world stepped, so an idle person's pauses replay as they were. Ticks never
-//! decrease. The writer flushes every line, so a session that crashes leaves its trace.
+//! decrease. The writer flushes every line, so a session that crashes leaves its trace (which
+//! then ends without the session's quit: [`Trace::load`] refuses it as cut short).
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::trace_check::{check_session, TraceRules};
 use crate::SessionEvent;
+
+/// Largest trace file read, in bytes (a line is a few dozen bytes: millions of events).
+pub const MAX_TRACE_BYTES: u64 = 256 << 20;
+/// Longest line of a trace, in bytes.
+pub const MAX_TRACE_LINE: usize = 64 << 10;
 
 /// The `format` of a trace header.
 pub const TRACE_FORMAT: &str = "cavenav-teleop-trace";
@@ -120,38 +127,44 @@ pub struct Trace {
 }
 
 impl Trace {
-    /// Reads and checks a trace file.
+    /// Reads and checks a trace file: at most [`MAX_TRACE_BYTES`], lines of at most
+    /// [`MAX_TRACE_LINE`], a header this build reads whose `episodes` is at most
+    /// [`crate::MAX_SESSION_EPISODES`], and events a session could have written: ticks that
+    /// never decrease and stay at most [`crate::MAX_TRACE_TICK`], training rounds in order, and
+    /// exactly one end, the session quitting, as the last tick (a trace cut short is refused).
+    /// Every error names the file and the line.
     pub fn load(path: &Path) -> Result<Self, TraceError> {
         let io = |source| TraceError::Io { path: path.to_path_buf(), source };
-        let reader = BufReader::new(File::open(path).map_err(io)?);
+        let text = cavenav_core::read_capped_to_string(path, MAX_TRACE_BYTES).map_err(io)?;
         let malformed =
             |line: usize, message: String| TraceError::Malformed { path: path.to_path_buf(), line, message };
         let mut header = None;
         let mut records: Vec<TraceRecord> = Vec::new();
-        for (i, line) in reader.lines().enumerate() {
+        let mut rules = TraceRules::default();
+        let mut last_line = 0;
+        for (i, line) in text.lines().enumerate() {
             let n = i + 1;
-            let line = line.map_err(io)?;
             if line.trim().is_empty() {
                 continue;
             }
+            if line.len() > MAX_TRACE_LINE {
+                return Err(malformed(n, format!("the line is {} bytes long; at most {MAX_TRACE_LINE}", line.len())));
+            }
+            last_line = n;
             let Some(header) = &header else {
-                header = Some(parse_header(&line, path)?);
+                let parsed = parse_header(line, path, n)?;
+                check_session(&parsed.session).map_err(|m| malformed(n, format!("bad header: {m}")))?;
+                header = Some(parsed);
                 continue;
             };
             let _: &TraceHeader = header;
             let record: TraceRecord =
-                serde_json::from_str(&line).map_err(|e| malformed(n, format!("not a trace event: {e}")))?;
-            if let Some(previous) = records.last()
-                && record.tick < previous.tick
-            {
-                return Err(malformed(
-                    n,
-                    format!("tick {} comes after tick {}: ticks never decrease", record.tick, previous.tick),
-                ));
-            }
+                serde_json::from_str(line).map_err(|e| malformed(n, format!("not a trace event: {e}")))?;
+            rules.event(&record).map_err(|m| malformed(n, m))?;
             records.push(record);
         }
         let header = header.ok_or_else(|| TraceError::Empty { path: path.to_path_buf() })?;
+        rules.finish().map_err(|m| malformed(last_line, m))?;
         Ok(Self { header, records })
     }
 
@@ -161,10 +174,10 @@ impl Trace {
     }
 }
 
-fn parse_header(line: &str, path: &Path) -> Result<TraceHeader, TraceError> {
+fn parse_header(line: &str, path: &Path, line_no: usize) -> Result<TraceHeader, TraceError> {
     let value: serde_json::Value = serde_json::from_str(line).map_err(|e| TraceError::Malformed {
         path: path.to_path_buf(),
-        line: 1,
+        line: line_no,
         message: format!("the header is not JSON: {e}"),
     })?;
     let format = value.get("format").and_then(|v| v.as_str()).unwrap_or("");
@@ -176,7 +189,7 @@ fn parse_header(line: &str, path: &Path) -> Result<TraceHeader, TraceError> {
     }
     serde_json::from_value(value).map_err(|e| TraceError::Malformed {
         path: path.to_path_buf(),
-        line: 1,
+        line: line_no,
         message: format!("bad header: {e}"),
     })
 }
@@ -240,6 +253,7 @@ mod tests {
         let path = dir.path().join("t.jsonl");
         let events = [
             (0, SessionEvent::PadConnected { pad: 1, name: "pad".into() }),
+            (2, SessionEvent::Key { key: Key::E, pressed: true }),
             (3, SessionEvent::Key { key: Key::W, pressed: true }),
             (3, SessionEvent::PadAxis { pad: 1, axis: PadAxis::LeftStickX, value: -0.75 }),
             (9, SessionEvent::TrainingDone { round: 1 }),
@@ -278,10 +292,32 @@ mod tests {
         let msg =
             load(&format!("{header}\n{{\"tick\":1,\"event\":{{\"type\":\"key\",\"key\":\"q\",\"pressed\":true}}}}\n"));
         assert!(msg.contains("line 2") && msg.contains('q'), "{msg}");
-        let msg = load(&format!("{header}\n{{\"tick\":5,\"event\":{{\"type\":\"quit\"}}}}\n{{\"tick\":4,\"event\":{{\"type\":\"quit\"}}}}\n"));
+        let msg = load(&format!(
+            "{header}\n{{\"tick\":5,\"event\":{{\"type\":\"quit\"}}}}\n{{\"tick\":4,\"event\":{{\"type\":\"quit\"}}}}\n"
+        ));
         assert!(msg.contains("line 3") && msg.contains("never decrease"), "{msg}");
         let msg = load("");
         assert!(msg.contains("empty"), "{msg}");
+    }
+
+    #[test]
+    fn a_trace_cut_short_or_running_on_is_refused_at_load() {
+        let header = serde_json::to_string(&TraceHeader {
+            format: TRACE_FORMAT.into(),
+            version: TRACE_VERSION,
+            session: session(),
+        })
+        .unwrap();
+        let w =
+            |tick: u64| format!("{{\"tick\":{tick},\"event\":{{\"type\":\"key\",\"key\":\"w\",\"pressed\":true}}}}");
+        let msg = load(&format!("{header}\n{}\n{}\n", w(1), w(2)));
+        assert!(msg.contains("bad.jsonl, line 3") && msg.contains("cut short"), "{msg}");
+        let msg = load(&format!("{header}\n{}\n", w(u64::MAX)));
+        assert!(msg.contains("bad.jsonl, line 2") && msg.contains("beyond"), "{msg}");
+        let msg = load(&format!("{header}\n{{\"tick\":3,\"event\":{{\"type\":\"quit\"}}}}\n{}\n", w(4)));
+        assert!(msg.contains("line 3") && msg.contains("after the session quit"), "{msg}");
+        let big = header.replace("\"episodes\":2", "\"episodes\":18446744073709551615");
+        assert!(load(&format!("{big}\n")).contains("line 1: bad header: `episodes`"));
     }
 
     #[test]

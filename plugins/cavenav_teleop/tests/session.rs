@@ -185,6 +185,7 @@ fn common_config(data: &std::path::Path) -> cavenav_teleop::SessionConfig {
         preset: Preset::paper(),
         suite: cavenav_world::Suite {
             name: "room".into(),
+            seed_name: None,
             source: cavenav_world::MapSource::Fixed(common::room()),
             max_steps: 400,
         },

@@ -28,8 +28,13 @@ pub enum MapSource {
 /// A named family of episodes: the map source and the step limit.
 #[derive(Clone, Debug)]
 pub struct Suite {
-    /// Name used in reports and seeds (`test1`, `random`, `caves`, ...).
+    /// Name used in reports and, unless `seed_name` says otherwise, seeds (`test1`, `random`,
+    /// `caves`, ...).
     pub name: String,
+    /// The name the episode seeds derive from when it is not `name`: a map file's episodes
+    /// derive from its contents (`map:<hash>`), wherever the file is and however its path is
+    /// spelled.
+    pub seed_name: Option<String>,
     /// Where maps come from.
     pub source: MapSource,
     /// Step limit of each episode.
@@ -51,15 +56,17 @@ pub struct EpisodeSetup {
     pub max_steps: u32,
 }
 
-/// FNV-1a: a stable hash of a suite name, so each suite gets its own seed stream.
-fn name_hash(name: &str) -> u64 {
+/// FNV-1a (64 bits): a stable hash of a suite name, so each suite gets its own seed stream, or
+/// of a map's contents.
+pub fn name_hash(name: &str) -> u64 {
     name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
 }
 
 impl Suite {
     /// The seed of episode `index` of this suite under `master_seed`.
     pub fn episode_seed(&self, master_seed: u64, index: u64) -> u64 {
-        derive_seed(master_seed ^ name_hash(&self.name), SeedStream::Episode, index)
+        let name = self.seed_name.as_deref().unwrap_or(&self.name);
+        derive_seed(master_seed ^ name_hash(name), SeedStream::Episode, index)
     }
 
     /// Builds episode `index`: its seed, map and goal. Pure: the same inputs give the same setup.

@@ -122,6 +122,68 @@ pub enum MapFileProblem {
         .0[0], .0[1], .0[2]
     )]
     UnknownColour([u8; 3]),
+    /// The body at the start touches a wall: every episode would crash at its first step.
+    #[error(
+        "the body (radius {radius} cells) at the start ({x}, {y}) touches the wall cell ({}, {}): \
+         every episode would crash at once; move the start away from walls",
+        .cell[0], .cell[1]
+    )]
+    StartTouchesWall {
+        /// Start x in cells.
+        x: f32,
+        /// Start y in cells.
+        y: f32,
+        /// The body radius.
+        radius: f32,
+        /// The nearest wall cell touched (outside the grid for the rock around it).
+        cell: [i32; 2],
+    },
+    /// No cell centre of the map has room for the body.
+    #[error("a body of radius {radius} cells fits at no cell centre of the map")]
+    NoRoomForBody {
+        /// The body radius.
+        radius: f32,
+    },
+    /// The body fits at the start, but at no cell centre within one cell of it, where the
+    /// reachability check starts.
+    #[error(
+        "the body (radius {radius} cells) fits at the start ({x}, {y}) but at no cell centre within \
+         one cell of it, so nothing is known to be reachable from it; put the start in a roomier place"
+    )]
+    StartBoxedIn {
+        /// Start x in cells.
+        x: f32,
+        /// Start y in cells.
+        y: f32,
+        /// The body radius.
+        radius: f32,
+    },
+    /// The body cannot touch the map's goal cell from the start: every episode would time out.
+    #[error(
+        "the goal cell ({}, {}) cannot be reached by a body of radius {radius} cells from the start: \
+         every episode would time out",
+        .cell[0], .cell[1]
+    )]
+    GoalUnreachable {
+        /// The goal cell.
+        cell: [u32; 2],
+        /// The body radius.
+        radius: f32,
+    },
+    /// The goal lies farther, in a straight line, than the step limit can drive.
+    #[error(
+        "the goal cell ({}, {}) is {distance} cells from the start in a straight line, more than \
+         {limit} steps (episode.max_steps) can drive: every episode would time out",
+        .cell[0], .cell[1]
+    )]
+    GoalTooFar {
+        /// The goal cell.
+        cell: [u32; 2],
+        /// The distance the body's centre must cover, in cells.
+        distance: f32,
+        /// The step limit.
+        limit: u32,
+    },
     /// The map can hold no episode (no free cell, start outside the grid, ...).
     #[error(transparent)]
     Invalid(#[from] MapError),
@@ -214,7 +276,9 @@ pub enum WorldError {
         radius: f32,
     },
     /// A body radius that is not a positive finite number.
-    #[error("the body radius {0} is not a positive finite number of cells")]
+    #[error(
+        "the body radius {0} is not usable: it must be a positive, finite number of cells (below 8 for check_map)"
+    )]
     BadRadius(f32),
     /// No free cell can be touched by the body from the start, so no goal can be placed.
     #[error("no free cell is reachable by a body of radius {radius} from the start")]

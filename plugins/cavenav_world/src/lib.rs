@@ -2,6 +2,7 @@
 
 mod approach;
 mod caves;
+mod check;
 mod clearance;
 mod episodes;
 mod error;
@@ -17,10 +18,11 @@ mod winding;
 
 pub use approach::{start_near_goal, APPROACH_MAX_PATH};
 pub use caves::{generate_caves, CavesMap};
+pub use check::{check_map, GoalCheck, MapCheck};
 pub use clearance::{clearance_grid, reachable_centres, touchable_cells};
 pub use episodes::{
-    spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems, MapSource,
-    Suite,
+    name_hash, spawn_environments, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems,
+    MapSource, Suite,
 };
 pub use error::{Location, MapFileProblem, WorldError};
 pub use files::{load_map, save_map, MapFormat};
@@ -28,7 +30,9 @@ pub use generator::Generator;
 pub use goal::place_goal;
 pub use png::{from_image, load_png, save_png, to_image, FREE_RGB, GOAL_RGB, START_RGB, WALL_RGB};
 pub use test_maps::{TestMap, TEST_MAPS};
-pub use text::{load_text, parse_text, save_text, to_text, to_text_with_notes, MAX_MAP_SIDE, TEXT_HEADER};
+pub use text::{
+    load_text, parse_text, save_text, to_text, to_text_with_notes, MAX_MAP_FILE_BYTES, MAX_MAP_SIDE, TEXT_HEADER,
+};
 pub use winding::{generate_winding, WindingMap, MAX_ATTEMPTS};
 
 /// The usual imports for making maps.

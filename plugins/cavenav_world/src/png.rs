@@ -17,9 +17,9 @@ use std::path::Path;
 
 use cavenav_core::{CaveMap, Cell};
 use glam::{UVec2, Vec2};
-use image::{ImageFormat, Rgb, RgbImage};
+use image::{ImageFormat, ImageReader, Limits, Rgb, RgbImage};
 
-use crate::text::{check_savable, MAX_MAP_SIDE};
+use crate::text::{check_savable, MAX_MAP_FILE_BYTES, MAX_MAP_SIDE};
 use crate::{Location, MapFileProblem, WorldError};
 
 /// Colour of wall cells.
@@ -116,12 +116,25 @@ pub fn from_image(image: &RgbImage, path: &str) -> Result<CaveMap, WorldError> {
     Ok(map)
 }
 
-/// Reads a PNG map file.
+/// Reads a PNG map file. The image's size is read from its header and checked against
+/// [`MAX_MAP_SIDE`] before any pixel is decoded.
 pub fn load_png(path: &Path) -> Result<CaveMap, WorldError> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| WorldError::Read { path: shown.clone(), source })?;
-    let image = image::load_from_memory_with_format(&bytes, ImageFormat::Png)
-        .map_err(|source| WorldError::Image { path: shown.clone(), source })?;
+    let bytes = cavenav_core::read_capped(path, MAX_MAP_FILE_BYTES)
+        .map_err(|source| WorldError::Read { path: shown.clone(), source })?;
+    let image_error = |source| WorldError::Image { path: shown.clone(), source };
+    let reader = || ImageReader::with_format(Cursor::new(&bytes), ImageFormat::Png);
+    let (w, h) = reader().into_dimensions().map_err(image_error)?;
+    if w as usize > MAX_MAP_SIDE || h as usize > MAX_MAP_SIDE {
+        let problem = MapFileProblem::TooLarge { width: w as usize, height: h as usize, max: MAX_MAP_SIDE };
+        return Err(WorldError::file(&shown, Location::Whole, problem));
+    }
+    let mut limits = Limits::default();
+    limits.max_image_width = Some(MAX_MAP_SIDE as u32);
+    limits.max_image_height = Some(MAX_MAP_SIDE as u32);
+    let mut reader = reader();
+    reader.limits(limits);
+    let image = reader.decode().map_err(image_error)?;
     from_image(&image.to_rgb8(), &shown)
 }
 

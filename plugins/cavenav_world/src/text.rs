@@ -14,6 +14,10 @@ pub const TEXT_HEADER: &str = "; cavenav map v1";
 /// The largest width or height a map file may have, in cells.
 pub const MAX_MAP_SIDE: usize = 4096;
 
+/// The largest map file read, text or PNG, in bytes: a text grid of [`MAX_MAP_SIDE`] squared
+/// cells with `\r\n` line ends is 16.8 MB, and leaves room for comments.
+pub const MAX_MAP_FILE_BYTES: u64 = 64 << 20;
+
 /// Renders `map` in the text format (see [`parse_text`]).
 pub fn to_text(map: &CaveMap) -> String {
     to_text_with_notes(map, &[])
@@ -66,7 +70,8 @@ fn start_cell(map: &CaveMap) -> Option<UVec2> {
 /// Reads a text map file.
 pub fn load_text(path: &Path) -> Result<CaveMap, WorldError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| WorldError::Read { path: shown.clone(), source })?;
+    let text = cavenav_core::read_capped_to_string(path, MAX_MAP_FILE_BYTES)
+        .map_err(|source| WorldError::Read { path: shown.clone(), source })?;
     parse_text(&text, &shown)
 }
 
@@ -173,6 +178,11 @@ pub fn parse_text(text: &str, path: &str) -> Result<CaveMap, WorldError> {
             if height > 0 && x == width {
                 let found = row.chars().count();
                 return Err(err(at(line_no, column), MapFileProblem::Ragged { expected: width, found }));
+            }
+            if x == MAX_MAP_SIDE {
+                let problem =
+                    MapFileProblem::TooLarge { width: row.chars().count(), height: height + 1, max: MAX_MAP_SIDE };
+                return Err(err(at(line_no, column), problem));
             }
             let cell = match ch {
                 '#' => Cell::Wall,

@@ -1,6 +1,7 @@
 // The sensor kernel: one workgroup per agent casts its LiDAR rays and camera columns, then
 // writes the camera image, row-major height x width x RGB bytes packed four to a word.
-// A line-by-line port of cavenav_sensors::ray::cast_ray_dir and CameraRenderer::render.
+// A line-by-line port of cavenav_sensors::ray::cast_ray_dir and CameraRenderer::render, on the
+// CPU renderer's own tables.
 // (Appended to common.wgsl.)
 
 // One map: where its cells start in `cells` and its size.
@@ -24,8 +25,10 @@ struct Agent {
     _pad1: u32,
 }
 
-// LiDAR offset unit vectors (2 words each), camera offset unit vectors (2 words each) and the
-// background grey of each row, at the word offsets in `params`.
+// LiDAR offset unit vectors (2 words each), camera offset unit vectors (2 words each), the
+// background grey of each row, the shade's 255 steps, each column's half height when its ray
+// hits nothing, and each column's half-height steps (ceil(height / 2) each), at the word offsets
+// in `params`.
 @group(0) @binding(1) var<storage, read> tables: array<u32>;
 @group(0) @binding(2) var<storage, read> maps: array<MapInfo>;
 // Every map's cells, 2 bits each (0 free, 1 wall, 2 goal), 16 to a word, row-major.
@@ -46,7 +49,7 @@ const WORKGROUP: u32 = 64u;
 const MAX_COLUMNS: u32 = 1024u;
 
 // Per camera column of this workgroup's agent: twice the slice's half height (bits 0-15), its
-// shade (bits 16-23) and whether it is the goal (bit 24); 0 where the ray hit nothing.
+// shade (bits 16-23, 0 where the ray hit nothing) and whether it is the goal (bit 24).
 var<workgroup> columns: array<u32, MAX_COLUMNS>;
 
 struct Ray {
@@ -198,29 +201,20 @@ fn cast_ray(m: MapInfo, ox: f32, oy: f32, dx: f32, dy: f32, dir_ok: bool, max_ra
     return Ray(max_range, MISS);
 }
 
-// `to_u8(255 * (1 - d / max_range))`: round half up, clamped.
-fn shade(d: f32, max_range: f32) -> u32 {
-    let rest = opaque(1.0 - div_rn(d, max_range));
-    let v = opaque(255.0 * rest) + 0.5;
-    if (!(v >= 1.0)) {
-        return 0u;
+// How many of the `n` falling steps at word `base` of `tables` are at or beyond `d` (the CPU's
+// `partition_point`): the shade or half height at distance `d`.
+fn steps_reached(base: u32, n: u32, d: f32) -> u32 {
+    var lo = 0u;
+    var hi = n;
+    while (lo < hi) {
+        let mid = (lo + hi) / 2u;
+        if (d <= table_f32(base + mid)) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
     }
-    if (v >= 255.0) {
-        return 255u;
-    }
-    return u32(v);
-}
-
-// `min(floor(wall_scale / p / 2 + 0.5), height)`.
-fn slice_half_height(p: f32, height: u32) -> u32 {
-    if (is_zero(p)) {
-        return height;
-    }
-    let h = opaque(0.5 * div_rn(params.wall_scale, p)) + 0.5;
-    if (h >= f32(height)) {
-        return height;
-    }
-    return u32(h);
+    return lo;
 }
 
 fn table_f32(i: u32) -> f32 {
@@ -254,13 +248,14 @@ fn cast_sensors(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         } else {
             let c = i - rays;
             let o = params.cam_table + 2u * c;
-            let cos_offset = table_f32(o);
-            let d = rotate(agent.hx, agent.hy, cos_offset, table_f32(o + 1u));
+            let d = rotate(agent.hx, agent.hy, table_f32(o), table_f32(o + 1u));
             let r = cast_ray(m, agent.px, agent.py, d.x, d.y, dir_ok, params.cam_max_range);
-            var info = 0u;
+            // A miss draws its black slice; a hit counts the steps at or beyond its distance.
+            var info = 2u * tables[params.miss_table + c];
             if (r.kind != MISS) {
-                let half = slice_half_height(cos_offset * r.distance, height);
-                info = (2u * half) | (shade(r.distance, params.cam_max_range) << 16u);
+                let full = height - height / 2u;
+                let half = steps_reached(params.half_table + c * full, full, r.distance);
+                info = (2u * half) | (steps_reached(params.shade_table, 255u, r.distance) << 16u);
                 if (r.kind == GOAL) {
                     info = info | (1u << 24u);
                 }

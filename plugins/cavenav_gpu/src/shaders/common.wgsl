@@ -27,16 +27,17 @@ struct Params {
     cam_height: u32,
     // u32 words per agent image (height * width * 3 bytes, rounded up to whole words).
     cam_words: u32,
-    // Max ranges in cells and the camera's wall scale.
+    // Max ranges in cells.
     lidar_max_range: f32,
     cam_max_range: f32,
-    wall_scale: f32,
-    // Word offsets into `tables`: LiDAR offsets, camera offsets, background rows.
+    // Word offsets into `tables`: LiDAR offsets, camera offsets, background rows, the shade's
+    // steps, the misses' half heights, each column's half-height steps.
     lidar_table: u32,
     cam_table: u32,
     bg_table: u32,
-    _pad0: u32,
-    _pad1: u32,
+    shade_table: u32,
+    miss_table: u32,
+    half_table: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;

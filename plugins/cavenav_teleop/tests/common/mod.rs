@@ -74,7 +74,7 @@ pub fn trace_session() -> TraceSession {
 /// A person's session in the room, recording into `data`.
 pub fn session(data: &Path, takeover: Takeover, trace: Option<PathBuf>) -> TeleopSession {
     let preset = Preset::paper();
-    let suite = Suite { name: "room".into(), source: MapSource::Fixed(room()), max_steps: 400 };
+    let suite = Suite { name: "room".into(), seed_name: None, source: MapSource::Fixed(room()), max_steps: 400 };
     let trace = trace.map(|p| TraceWriter::create(&p, trace_session()).unwrap());
     let config = SessionConfig {
         preset: preset.clone(),
