@@ -16,7 +16,7 @@ pub struct BenchArgs {
           value_parser = clap::value_parser!(u32).range(1..=65_536), allow_negative_numbers = true)]
     pub envs: Vec<u32>,
     /// Agent-steps to time at each count (after a warm-up of a tenth as many).
-    #[arg(long, default_value_t = 400_000, value_parser = clap::value_parser!(u64).range(1..=10_000_000_000), allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 400_000, value_parser = clap::value_parser!(u64).range(1..=100_000_000), allow_negative_numbers = true)]
     pub agent_steps: u64,
     /// Suite the episodes come from.
     #[arg(long, default_value = "random")]

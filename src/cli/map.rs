@@ -36,11 +36,12 @@ pub fn run(args: MapArgs) -> Result<()> {
         Some(path) => cavenav_world::load_map(path)?,
         None => {
             let generator: cavenav_world::Generator = args.generator.parse()?;
-            generator.generate(&preset, args.seed)?
+            generator.generate(&preset, args.seed).with_context(|| format!("preset {}", args.preset))?
         }
     };
     if args.goal && map.goal().is_none() {
-        cavenav_world::place_goal(&mut map, args.seed, preset.agent.radius)?;
+        cavenav_world::place_goal(&mut map, args.seed, preset.agent.radius)
+            .with_context(|| format!("preset {}", args.preset))?;
     }
     cavenav_world::save_map(&map, &args.out).with_context(|| format!("cannot write map {}", args.out.display()))?;
     eprintln!("wrote {}", args.out.display());

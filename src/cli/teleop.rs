@@ -11,7 +11,7 @@ use cavenav_core::Preset;
 use cavenav_policy::{InputNormalization, ModelConfig, PolicyNet};
 use cavenav_teleop::{
     legend, load_fitting, Gamepads, SessionConfig, SessionDriver, SessionEvent, SessionSummary, Takeover,
-    TeleopSession, Trace, TraceSession, TraceWriter, TrainSettings,
+    TeleopSession, Trace, TraceSession, TraceWriter, TrainSettings, MAX_SESSION_EPISODES,
 };
 use cavenav_world::Suite;
 use clap::{Args, ValueEnum};
@@ -56,7 +56,7 @@ pub struct TeleopArgs {
     #[arg(long, default_value_t = DEFAULT_COLLECT_SEED, allow_negative_numbers = true)]
     pub seed: u64,
     /// Stop after this many episodes (default: when you quit; required with --driver).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_SESSION_EPISODES), allow_negative_numbers = true)]
     pub episodes: Option<u64>,
     /// Seed of the fresh weights and of the training shuffles.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
@@ -85,7 +85,6 @@ pub struct TeleopArgs {
 /// Runs `cavenav teleop`.
 pub fn run(args: TeleopArgs) -> Result<()> {
     ensure!(args.lr.is_finite() && args.lr > 0.0, "--lr must be a positive number, not {}", args.lr);
-    ensure!(args.episodes != Some(0), "--episodes must be at least 1");
     let trace = args.trace.as_deref().map(Trace::load).transpose()?;
     let settings = match &trace {
         Some(t) => t.header.session.clone(),
@@ -112,7 +111,10 @@ pub fn run(args: TeleopArgs) -> Result<()> {
         Some(path) => Some(TraceWriter::create(path, settings.clone())?),
         None => None,
     };
-    let session = build_session(&settings, driver, &args, takeover, trace_writer)?;
+    let session = build_session(&settings, driver, &args, takeover, trace_writer).with_context(|| match &args.trace {
+        Some(path) => format!("the session of trace {}", path.display()),
+        None => "cannot start the session".into(),
+    })?;
     let summary = match (trace, headless) {
         (Some(trace), _) => replay(session, &trace, args.trace.as_deref().unwrap_or(Path::new("")))?,
         (None, true) => run_headless(session)?,

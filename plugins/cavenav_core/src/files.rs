@@ -9,7 +9,14 @@ use std::path::Path;
 /// The size is checked before reading (from the file's metadata) and again while reading, so a
 /// file that grows meanwhile is refused too. The error for a file too large is an
 /// [`std::io::ErrorKind::InvalidData`] error that gives both sizes; callers name the file.
+/// Only regular files are read: a directory, a fifo or a device is refused before it is opened
+/// (opening a fifo would wait for a writer forever).
 pub fn read_capped(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
+    let kind = std::fs::metadata(path)?.file_type();
+    if !kind.is_file() {
+        let what = if kind.is_dir() { "a directory" } else { "not a regular file (a fifo, socket or device)" };
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("it is {what}")));
+    }
     let file = std::fs::File::open(path)?;
     let len = file.metadata()?.len();
     if len > max_bytes {
@@ -52,6 +59,12 @@ mod tests {
         assert!(err.to_string().contains("at most 4"), "{err}");
         std::fs::write(&path, [0xff, 0xfe]).unwrap();
         assert!(read_capped_to_string(&path, 5).unwrap_err().to_string().contains("UTF-8"));
+        assert!(read_capped(&dir, 5).unwrap_err().to_string().contains("directory"));
+        // A fifo nobody writes to: refused at once instead of waiting for a writer.
+        let fifo = dir.join("fifo.txt");
+        if std::process::Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success()) {
+            assert!(read_capped(&fifo, 5).unwrap_err().to_string().contains("fifo"));
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -33,16 +33,18 @@ pub struct Recording;
 ///   [`Action`], the [`ExpertLabel`] if the dataset has expert labels, and the tick.
 /// - [`hand_over_ended_episodes`] in [`RecorderSystems::HandOver`] (inside
 ///   [`TickSystems::Reset`], before `cavenav_world::EpisodesSystems` starts the next episodes):
-///   takes the frames of the episodes that ended this tick ([`EpisodeEnded`]) and queues them
-///   for writing at once, each as episode `first + n` of the dataset, where `first` is the
+///   takes the frames of the episodes that ended this tick ([`EpisodeEnded`]) and writes them
+///   at once, each as episode `first + n` of the dataset, where `first` is the
 ///   writer's [`DatasetWriter::next_index`] and `n` the episode's place among the recorded
 ///   episodes in the order they started (the plan's order, whatever the number of
 ///   environments).
 ///
-/// **What a crash loses.** Each episode is on disk (chunk, then index line, each synced) as
-/// soon as the writer thread has written it, which is right after it ends unless the thread is
-/// busy: a `kill -9` loses the episodes still running and at most the 3 that ended but are
-/// still queued or being written (the queue holds 2). It never loses an episode because an
+/// **What a crash loses.** The tick that ends an episode does not go on before the writer
+/// thread has staged it (chunk renamed into place, index line appended: the bytes are the
+/// operating system's, [`DatasetWriter::stage_episode_at`]), and the thread syncs staged
+/// episodes to disk as soon as no other waits. So a `kill -9` loses only the episodes still
+/// running, never one that ended; a power loss may also lose the few not yet synced. It never
+/// loses an episode because an
 /// earlier one is still running. The index then lists the episodes in the order they ended,
 /// with the numbers of the lost ones missing; readers accept that, and the next writer goes on
 /// after the highest number. [`Recorder::finish`] rewrites the index in episode order, so a

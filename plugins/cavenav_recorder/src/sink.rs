@@ -1,20 +1,19 @@
-//! The writer thread: episodes are encoded, written and synced off the simulation thread, in
-//! the order they are sent, each under the episode index it is sent with; closing the thread
-//! finishes the writer (which puts the index in episode order).
+//! The writer thread: episodes are encoded and written off the simulation thread, in the
+//! order they are sent, each under the episode index it is sent with. `send` returns once its
+//! episode is staged (in the operating system's hands, so a killed process keeps it); the
+//! thread syncs staged episodes to disk whenever no new one waits. Closing the thread finishes
+//! the writer (which puts the index in order).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 
 use crate::{DatasetError, DatasetWriter, EpisodeFrames, EpisodeMeta};
 
-/// Episodes that may wait for the thread before `send` blocks (each is at most a few tens of
-/// MB: 2000 frames of a 64x64 image).
-pub(crate) const QUEUE: usize = 2;
-
-/// One episode to write: its index in the dataset, its description and its frames.
-type Job = (u64, EpisodeMeta, EpisodeFrames);
+/// One episode to write: its index in the dataset, its description, its frames, and where to
+/// say that it is staged.
+type Job = (u64, EpisodeMeta, EpisodeFrames, SyncSender<()>);
 
 /// What the thread has done so far, readable while it runs.
 #[derive(Debug, Default)]
@@ -36,7 +35,7 @@ pub(crate) struct Sink {
 impl Sink {
     /// Starts the thread that owns `writer`.
     pub(crate) fn start(mut writer: DatasetWriter) -> Result<Self, DatasetError> {
-        let (jobs, queue) = sync_channel::<Job>(QUEUE);
+        let (jobs, queue) = sync_channel::<Job>(1);
         let progress = Arc::new(Progress::default());
         let shared = Arc::clone(&progress);
         let thread = std::thread::Builder::new()
@@ -47,8 +46,11 @@ impl Sink {
                     shared.failed.store(true, Ordering::Release);
                     e
                 };
-                for (index, meta, frames) in queue {
-                    writer.write_episode_at(index, &meta, &frames).map_err(fail)?;
+                while let Some((index, meta, frames, staged)) = next_job(&queue, &mut writer).map_err(fail)? {
+                    let written = writer.stage_episode_at(index, &meta, &frames).map_err(fail);
+                    // Answered after a failure too: `send` reads it from `failed`.
+                    let _ = staged.send(());
+                    written?;
                     shared.episodes.fetch_add(1, Ordering::Relaxed);
                     shared.frames.fetch_add(frames.len() as u64, Ordering::Relaxed);
                 }
@@ -63,13 +65,15 @@ impl Sink {
         &self.progress
     }
 
-    /// Queues an episode, to be written as episode `index`; false when the thread has stopped
-    /// (after a write error, or `close`).
+    /// Writes an episode as episode `index` and waits until it is staged; false when it could
+    /// not be (the thread stopped after a write error, or `close`).
     pub(crate) fn send(&self, index: u64, meta: EpisodeMeta, frames: EpisodeFrames) -> bool {
         if self.progress.failed.load(Ordering::Acquire) {
             return false;
         }
-        self.jobs.as_ref().is_some_and(|jobs| jobs.send((index, meta, frames)).is_ok())
+        let (staged, done) = sync_channel(1);
+        let sent = self.jobs.as_ref().is_some_and(|jobs| jobs.send((index, meta, frames, staged)).is_ok());
+        sent && done.recv().is_ok() && !self.progress.failed.load(Ordering::Acquire)
     }
 
     /// Waits for every queued episode to be written and the writer to finish; returns the
@@ -79,5 +83,18 @@ impl Sink {
         self.jobs = None;
         let thread = self.thread.take().ok_or_else(|| DatasetError::Recorder("already finished".into()))?;
         thread.join().unwrap_or_else(|_| Err(DatasetError::Recorder("the writer thread panicked".into())))
+    }
+}
+
+/// The next episode to write, syncing the staged ones first whenever none waits; `None` once
+/// the sink is closed.
+fn next_job(queue: &Receiver<Job>, writer: &mut DatasetWriter) -> Result<Option<Job>, DatasetError> {
+    match queue.try_recv() {
+        Ok(job) => Ok(Some(job)),
+        Err(TryRecvError::Disconnected) => Ok(None),
+        Err(TryRecvError::Empty) => {
+            writer.sync()?;
+            Ok(queue.recv().ok())
+        }
     }
 }

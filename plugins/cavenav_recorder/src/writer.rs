@@ -4,8 +4,11 @@
 //! synced; only then is its line appended to `meta/episodes.jsonl` and the index synced. So the
 //! index names only complete chunks, and a process killed at any point loses at most the
 //! episodes being written (plus a complete chunk the index does not name yet: the next writer
-//! overwrites it if its number comes next, else it stays on disk, unread). A line cut short by a crash has no final newline: readers ignore it and
-//! the next writer cuts it off before appending.
+//! overwrites it if its number comes next, else it stays on disk, unread). A line cut short by
+//! a crash has no final newline: readers ignore it and the next writer cuts it off before
+//! appending. [`DatasetWriter::stage_episode_at`] does the same steps without the syncs, so
+//! that an episode is safe from a killed process as soon as it returns, and
+//! [`DatasetWriter::sync`] makes the staged episodes durable afterwards.
 //!
 //! Episodes may be written out of order ([`DatasetWriter::write_episode_at`]): the index then
 //! lists them in the order they were written, and [`DatasetWriter::finish`] rewrites it in
@@ -69,6 +72,8 @@ pub struct DatasetWriter {
     /// Set when an index write failed part-way: the index may end in a partial line, so no
     /// further line may follow it until a new writer repairs it.
     poisoned: bool,
+    /// Chunks staged (renamed into place, indexed) but not yet synced to disk.
+    unsynced: Vec<PathBuf>,
 }
 
 impl DatasetWriter {
@@ -137,6 +142,7 @@ impl DatasetWriter {
             last_line,
             in_order: parsed.in_order,
             poisoned: false,
+            unsynced: Vec::new(),
         })
     }
 
@@ -177,6 +183,23 @@ impl DatasetWriter {
         meta: &EpisodeMeta,
         frames: &EpisodeFrames,
     ) -> Result<EpisodeRecord, DatasetError> {
+        let record = self.stage_episode_at(episode_index, meta, frames)?;
+        self.sync()?;
+        Ok(record)
+    }
+
+    /// Writes episode `episode_index` as [`DatasetWriter::write_episode_at`] does, in the same
+    /// order (chunk under a temporary name, renamed, then its index line), without waiting for
+    /// the disk: once this returns the bytes are the operating system's, so a killed process
+    /// keeps the episode; [`DatasetWriter::sync`] makes it survive a power loss too. (A power
+    /// loss before the sync may keep the index line of a chunk the disk lost; readers then
+    /// refuse that chunk by its checksum, naming it, and read the others.)
+    pub fn stage_episode_at(
+        &mut self,
+        episode_index: u64,
+        meta: &EpisodeMeta,
+        frames: &EpisodeFrames,
+    ) -> Result<EpisodeRecord, DatasetError> {
         if self.poisoned {
             return Err(DatasetError::Recorder(format!(
                 "an earlier write to {} failed; open the dataset again to continue it",
@@ -206,19 +229,20 @@ impl DatasetWriter {
             checksum: None,
         };
         let mut sum = None;
-        write_atomically(&self.dir.join(&record.chunk), |temp| {
+        let path = self.dir.join(&record.chunk);
+        write_renamed(&path, |temp| {
             chunk::write(frames, &record, temp)?;
             let bytes = fs::read(temp).map_err(DatasetError::io(temp))?;
             sum = Some(checksum(&bytes));
             Ok(())
         })?;
+        self.unsynced.push(path);
         record.checksum = sum;
 
         let mut line = serde_json::to_string(&record).expect("an episode record serialises to JSON");
         line.push('\n');
         let index_path = self.dir.join(INDEX_FILE);
-        let appended = self.index.write_all(line.as_bytes()).and_then(|()| self.index.sync_data());
-        if let Err(source) = appended {
+        if let Err(source) = self.index.write_all(line.as_bytes()) {
             self.poisoned = true;
             return Err(DatasetError::Io { path: index_path, source });
         }
@@ -230,11 +254,33 @@ impl DatasetWriter {
         Ok(record)
     }
 
+    /// Makes every staged episode durable: syncs their chunks, the data directory (their
+    /// renames) and the index. A no-op when nothing is staged.
+    pub fn sync(&mut self) -> Result<(), DatasetError> {
+        if self.unsynced.is_empty() {
+            return Ok(());
+        }
+        for path in &self.unsynced {
+            File::open(path).and_then(|file| file.sync_all()).map_err(DatasetError::io(path))?;
+        }
+        sync_dir(&self.dir.join("data"))?;
+        let index_path = self.dir.join(INDEX_FILE);
+        if let Err(source) = self.index.sync_data() {
+            self.poisoned = true;
+            return Err(DatasetError::Io { path: index_path, source });
+        }
+        self.unsynced.clear();
+        Ok(())
+    }
+
     /// Closes the writer: when the index lists its episodes out of order (written so, or left
     /// so by a crash), rewrites it in episode order, atomically (temporary file, rename).
     /// Returns the number of episodes in the dataset. Dropping a writer instead leaves the
     /// index as it is, which readers accept.
-    pub fn finish(self) -> Result<u64, DatasetError> {
+    pub fn finish(mut self) -> Result<u64, DatasetError> {
+        if !self.poisoned {
+            self.sync()?;
+        }
         if self.poisoned || self.in_order {
             return Ok(self.count);
         }
@@ -315,12 +361,21 @@ pub(crate) fn read_metadata(dir: &Path) -> Result<(DatasetInfo, Vec<EpisodeRecor
 /// temporary file in the same directory, which is synced, renamed, and the directory synced.
 fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), DatasetError>) -> Result<(), DatasetError> {
     let parent = path.parent().unwrap_or(Path::new("."));
+    write_renamed(path, |temp| {
+        write(temp)?;
+        File::open(temp).and_then(|file| file.sync_all()).map_err(DatasetError::io(temp))
+    })?;
+    sync_dir(parent)
+}
+
+/// Creates `path` so that a killed process leaves it absent or complete: `write` makes a
+/// temporary file in the same directory, which is renamed into place (nothing is synced).
+fn write_renamed(path: &Path, write: impl FnOnce(&Path) -> Result<(), DatasetError>) -> Result<(), DatasetError> {
+    let parent = path.parent().unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let temp = parent.join(format!("{TEMP_PREFIX}{name}"));
     write(&temp)?;
-    File::open(&temp).and_then(|file| file.sync_all()).map_err(DatasetError::io(&temp))?;
-    fs::rename(&temp, path).map_err(DatasetError::io(path))?;
-    sync_dir(parent)
+    fs::rename(&temp, path).map_err(DatasetError::io(path))
 }
 
 /// Makes a rename in `dir` durable (a no-op where directories cannot be opened, as on Windows).

@@ -30,3 +30,13 @@ pub fn load_preset(name_or_path: &str) -> Result<Preset> {
     }
     Preset::load(path).with_context(|| format!("loading preset {}", path.display()))
 }
+
+/// An error of a run under the preset `name_or_path`, naming the preset when it is a file (its
+/// settings may be what made the run impossible, as a map that cannot be generated).
+pub(crate) fn under_preset(error: crate::Error, name_or_path: &str) -> crate::Error {
+    if PRESETS.iter().any(|(n, _)| *n == name_or_path) {
+        error
+    } else {
+        crate::Error::Context { context: format!("preset {name_or_path}"), inner: Box::new(error) }
+    }
+}

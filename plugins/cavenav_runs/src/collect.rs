@@ -240,14 +240,15 @@ fn collect_suite(
             app.add_plugins(ExpertLabelsPlugin);
         }
         app.add_plugins(plugin);
-    })?;
+    })
+    .map_err(|e| assets::under_preset(e, &spec.preset))?;
     if let Some(problem) = recorder(&mut run).error() {
         bail!("cannot record into {}: {problem}", spec.out.display());
     }
     progress.start(&name, spec.episodes);
     let mut ticks = 0u64;
     while !run.is_done() {
-        run.tick()?;
+        run.tick().map_err(|e| assets::under_preset(e, &spec.preset))?;
         ticks += 1;
         let mut status = None;
         if ticks.is_multiple_of(ERROR_POLL_TICKS) {

@@ -175,7 +175,7 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
             envs: spec.envs,
             driver: driver.to_string(),
         };
-        let run = EvalRun::with_plugins(run_spec, |app| {
+        let results = EvalRun::with_plugins(run_spec, |app| {
             sensors::add(app, backend);
             if let Some(extend) = extend {
                 extend(app);
@@ -183,8 +183,9 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
             if let Some(policy) = &policy {
                 policy.add_to(app);
             }
-        })?;
-        let results = run.run(|done| progress.update(done as u64, None))?;
+        })
+        .and_then(|run| run.run(|done| progress.update(done as u64, None)))
+        .map_err(|e| assets::under_preset(e, &spec.preset))?;
         progress.finish();
         reports.push(SuiteReport::new(&name, max_steps, results));
     }
@@ -202,7 +203,8 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
 
 /// What the report records of the network: file name, content hash, nudge and guard.
 fn policy_info(path: &Path, reflexes: Reflexes) -> Result<PolicyInfo> {
-    let bytes = std::fs::read(path).map_err(io(format!("cannot read model {}", path.display())))?;
+    let bytes = cavenav_core::read_capped(path, cavenav_policy::MAX_CHECKPOINT_BYTES)
+        .map_err(io(format!("cannot read model {}", path.display())))?;
     let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
     Ok(PolicyInfo {
         checkpoint: path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned()),

@@ -414,7 +414,7 @@ impl PipelineSpec {
         check_noise(self.noise)?;
         let preset = crate::assets::load_preset(&self.preset)?;
         crate::suites::resolve_suites(&self.suites, &preset)?;
-        for (what, counts) in [("demonstrations", &self.demos), ("rollouts", &self.rollouts)] {
+        for (what, counts) in [("demonstrations (`demos`)", &self.demos), ("rollouts (`rollouts`)", &self.rollouts)] {
             for (suite, _) in &counts.0 {
                 crate::suites::resolve_suite(suite, &preset).with_context(|| format!("the {what}"))?;
             }

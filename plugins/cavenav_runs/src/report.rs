@@ -21,6 +21,9 @@ use std::str::FromStr;
 /// 2: added `episodes` (per suite, all shards together), `shard` and `policy`.
 pub const REPORT_SCHEMA: u32 = 2;
 
+/// Largest report file read: about ten million episodes' results.
+pub const MAX_REPORT_BYTES: u64 = 1 << 30;
+
 /// One suite's results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SuiteReport {
@@ -179,10 +182,11 @@ impl EvalReport {
         write_atomic(path, self.to_json().as_bytes())
     }
 
-    /// Reads a report written by [`EvalReport::write_json`], checking its schema.
+    /// Reads a report written by [`EvalReport::write_json`] (at most [`MAX_REPORT_BYTES`]),
+    /// checking its schema.
     pub fn read_json(path: &Path) -> Result<Self, ReportError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ReportError::Read { path: path.to_path_buf(), source })?;
+        let text = cavenav_core::read_capped_to_string(path, MAX_REPORT_BYTES)
+            .map_err(|source| ReportError::Read { path: path.to_path_buf(), source })?;
         Self::from_json(&text).map_err(|e| e.at(path))
     }
 
@@ -204,10 +208,13 @@ impl EvalReport {
         Ok(report)
     }
 
-    /// Refuses what no run can write: a summary that is not its episodes' (an edited success
+    /// Refuses what no run can write: no suite at all, a summary that is not its episodes' (an edited success
     /// rate, an interval out of [0, 1]), an episode beyond the run's count or listed twice, steps
     /// beyond the step limit, a distance that is not a finite non-negative number.
     pub fn check(&self) -> Result<(), String> {
+        if self.suites.is_empty() {
+            return Err("it holds no suite".into());
+        }
         if self.shard.is_some_and(|s| Shard::new(s.index, s.count).is_err()) {
             return Err(format!("impossible shard {}", describe(self.shard)));
         }
@@ -489,8 +496,10 @@ pub enum ReportError {
         shard: Shard,
     },
     /// Shards are missing.
-    #[error("{how_many} of {count} shards missing (shard {missing}): their episodes are in none of the files")]
+    #[error("{how_many} of {count} shards missing (shard {missing}): their episodes are in none of {given}")]
     Missing {
+        /// The files given, comma-separated.
+        given: String,
         /// How many shards are missing.
         how_many: u64,
         /// The shard count.
@@ -560,7 +569,12 @@ pub fn merge(inputs: &[(PathBuf, EvalReport)]) -> Result<EvalReport, ReportError
         if how_many > 8 {
             missing.push("...".into());
         }
-        return Err(ReportError::Missing { how_many, count: split.count, missing: missing.join(", ") });
+        let mut given: Vec<String> = holder.values().take(4).map(|p| p.display().to_string()).collect();
+        if holder.len() > 4 {
+            given.push(format!("and {} more", holder.len() - 4));
+        }
+        let given = given.join(", ");
+        return Err(ReportError::Missing { given, how_many, count: split.count, missing: missing.join(", ") });
     }
     let suites = first
         .suites

@@ -141,7 +141,7 @@ pub fn train_cached(spec: &TrainSpec, cache: &mut FrameCache, progress: &dyn Pro
             "dataset {} has no episodes: record some with `cavenav collect`",
             dataset.dir().display()
         );
-        let these = check_dataset_fits(dataset, &config)?;
+        let these = check_dataset_fits(dataset, &config, spec.model_config.as_deref())?;
         match &resolved {
             Some(first) if *first != these => bail!(
                 "dataset {} declares the inputs {:?}, the first dataset {:?}: they cannot be mixed",
@@ -293,8 +293,11 @@ pub fn load_model_config(arg: &str) -> Result<ModelConfig> {
         return Ok(config);
     }
     let path = Path::new(arg);
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("no model config `{arg}`: give `paper`, `fast` or the path of a TOML or JSON file"))?;
+    if !path.exists() {
+        bail!("no model config `{arg}`: give `paper`, `fast` or the path of a TOML or JSON file");
+    }
+    let text = cavenav_core::read_capped_to_string(path, MAX_MODEL_CONFIG_BYTES)
+        .with_context(|| format!("cannot read model config {}", path.display()))?;
     let mut config: ModelConfig = if path.extension().is_some_and(|e| e == "json") {
         serde_json::from_str(&text).with_context(|| format!("reading model config {}", path.display()))?
     } else {
@@ -319,12 +322,27 @@ fn open_dataset(dir: &Path) -> Result<Dataset> {
     Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))
 }
 
+/// Largest model config file read (a config is a few hundred bytes).
+const MAX_MODEL_CONFIG_BYTES: u64 = 1 << 20;
+
+/// How errors name a model config: by the file it came from, if any, else by its name.
+fn config_label(config: &ModelConfig, arg: Option<&str>) -> String {
+    match arg.filter(|a| ModelConfig::builtin(a).is_none()) {
+        Some(file) => format!("model config {file} (`{}`)", config.name),
+        None => format!("model config `{}`", config.name),
+    }
+}
+
 /// Matches the model config's inputs with the dataset's features (see
 /// `ModelConfig::resolve`); returns the config with their shapes and the inputs' specs.
-fn check_dataset_fits(dataset: &Dataset, config: &ModelConfig) -> Result<(ModelConfig, Vec<FeatureSpec>)> {
+fn check_dataset_fits(
+    dataset: &Dataset,
+    config: &ModelConfig,
+    arg: Option<&str>,
+) -> Result<(ModelConfig, Vec<FeatureSpec>)> {
     config
         .resolve(&dataset.info().observations)
-        .with_context(|| format!("model config `{}` cannot read dataset {}", config.name, dataset.dir().display()))
+        .with_context(|| format!("{} cannot read dataset {}", config_label(config, arg), dataset.dir().display()))
 }
 
 /// The contents of `FILE.metrics.json`.
@@ -450,7 +468,7 @@ impl Trainer<'_> {
         };
         match error {
             TrainError::NonFiniteLoss { .. } | TrainError::NonFiniteParameter { .. } => Error::Invalid(format!(
-                "training stopped in epoch {epoch}: {error}; {kept} (try a smaller learning rate)"
+                "training stopped in epoch {epoch}: {error}; {kept} (try a smaller learning rate, `lr`)"
             )),
             other => Error::Train(other).within(format!("epoch {epoch}")),
         }

@@ -28,6 +28,7 @@ pub(crate) fn check_session(session: &TraceSession) -> Result<(), String> {
 /// The rules the events of a trace follow, applied one event at a time:
 ///
 /// - ticks never decrease and stay at most [`MAX_TRACE_TICK`];
+/// - pad axes read -1 to 1 (NaN is refused too);
 /// - a `training_done` event gives the round after the previous one (1 first), and as many
 ///   training presses (the train control) came before it at least;
 /// - the session quits exactly once: the first event that quits (the `quit` event, or a key or
@@ -55,6 +56,11 @@ impl TraceRules {
             return Err(format!("tick {tick} is beyond the last tick a trace may have, {MAX_TRACE_TICK}"));
         }
         self.last_tick = tick;
+        if let SessionEvent::PadAxis { value, .. } = record.event
+            && !(-1.0..=1.0).contains(&value)
+        {
+            return Err(format!("a pad axis at {value}: axes read -1 to 1"));
+        }
         if let Some(quit) = self.quit_at
             && tick > quit
         {

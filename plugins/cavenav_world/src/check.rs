@@ -4,7 +4,7 @@
 use cavenav_core::{CaveMap, Cell, Preset};
 use glam::{IVec2, UVec2, Vec2};
 
-use crate::goal::cell_distance2;
+use crate::goal::{cell_distance2, GOAL_MIN_GAP};
 use crate::{clearance_grid, touchable_cells, Location, MapFileProblem, WorldError};
 
 /// What [`check_map`] found about a map it accepted.
@@ -61,7 +61,9 @@ pub enum GoalCheck {
 /// 6. Without a goal cell, each episode draws one with [`crate::place_goal`], which draws only
 ///    among the free cells touchable from the start: a drawn goal is always reachable in the
 ///    same sense, and rule 4 leaves at least one such cell (the one under a centre the body
-///    reaches), so `place_goal` cannot fail on a map that passed.
+///    reaches), so `place_goal` cannot fail on a map that passed. One of them must lie more
+///    than `radius + 2` cells from the start, where goals are drawn, else a goal would touch
+///    the body at the start: [`MapFileProblem::NoRoomForGoal`].
 ///
 /// Reachability is that of [`clearance_grid`]'s cell-centre model: it errs on the side of
 /// "unreachable" (a gap the body passes only off-centre counts as closed), so a map refused by
@@ -113,6 +115,15 @@ pub fn check_map(map: &CaveMap, preset: &Preset, path: &str) -> Result<MapCheck,
             // Never 0 after rule 4: the free cell of a reachable centre is touchable.
             let candidates =
                 map.cells().iter().zip(&touchable).filter(|&(cell, touch)| *cell == Cell::Free && *touch).count();
+            // `place_goal` draws among the cells beyond `reach` of the start; when there are
+            // none, the goal would touch the body at the start.
+            let reach = radius + GOAL_MIN_GAP;
+            let away = map.cells().iter().zip(&touchable).enumerate().any(|(i, (cell, touch))| {
+                *cell == Cell::Free && *touch && cell_distance2(start, (i % width) as u32, (i / width) as u32) > reach * reach
+            });
+            if !away {
+                return Err(err(MapFileProblem::NoRoomForGoal { radius, reach }));
+            }
             GoalCheck::Drawn { candidates }
         }
     };
@@ -208,6 +219,19 @@ mod tests {
         map.start = Vec2::new(0.5, 3.5);
         let err = check_map(&map, &preset, "edge.png").unwrap_err();
         assert!(err.to_string().starts_with("edge.png: ") && err.to_string().contains("(-1, 3)"), "{err}");
+    }
+
+    #[test]
+    fn a_map_with_no_room_for_a_goal_away_from_the_start_is_refused() {
+        let preset = Preset::paper();
+        // A 3 x 3 room around the start: every cell lies within radius + 2 of it, so a drawn
+        // goal would touch the body at the start and every episode end at its first step.
+        let p = problem(&room(3, 3, (2, 2), None), &preset);
+        assert!(matches!(p, MapFileProblem::NoRoomForGoal { .. }), "{p:?}");
+        assert!(p.to_string().contains("too near for a goal"), "{p}");
+        // Marked, the goal is the map's own: accepted. Roomier, a goal can be drawn.
+        passes(&room(3, 3, (2, 2), Some((3, 3))), &preset);
+        passes(&room(9, 3, (2, 2), None), &preset);
     }
 
     #[test]

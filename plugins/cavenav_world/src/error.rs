@@ -158,6 +158,18 @@ pub enum MapFileProblem {
         /// The body radius.
         radius: f32,
     },
+    /// The map has no goal, and no cell the body can reach lies away from the start, where
+    /// goals are drawn: every episode would end at its first step.
+    #[error(
+        "the map has no goal (G), and every cell the body (radius {radius} cells) can reach is within \
+         {reach} cells of the start, too near for a goal: give the body more room, or mark a goal"
+    )]
+    NoRoomForGoal {
+        /// The body radius.
+        radius: f32,
+        /// How far from the start a drawn goal must be, in cells.
+        reach: f32,
+    },
     /// The body cannot touch the map's goal cell from the start: every episode would time out.
     #[error(
         "the goal cell ({}, {}) cannot be reached by a body of radius {radius} cells from the start: \
