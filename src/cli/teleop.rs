@@ -111,10 +111,11 @@ pub fn run(args: TeleopArgs) -> Result<()> {
         Some(path) => Some(TraceWriter::create(path, settings.clone())?),
         None => None,
     };
-    let session = build_session(&settings, driver, &args, takeover, trace_writer).with_context(|| match &args.trace {
-        Some(path) => format!("the session of trace {}", path.display()),
-        None => "cannot start the session".into(),
-    })?;
+    let session =
+        build_session(&settings, driver, &args, takeover, trace_writer).with_context(|| match &args.trace {
+            Some(path) => format!("the session of trace {}", path.display()),
+            None => "cannot start the session".into(),
+        })?;
     let summary = match (trace, headless) {
         (Some(trace), _) => replay(session, &trace, args.trace.as_deref().unwrap_or(Path::new("")))?,
         (None, true) => run_headless(session)?,

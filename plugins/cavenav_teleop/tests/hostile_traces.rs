@@ -47,7 +47,8 @@ fn the_valid_trace_loads() {
 #[test]
 fn pad_axes_beyond_one_are_refused() {
     for (value, loads) in [("0.93", true), ("-1.0", true), ("1.5", false), ("1e39", false), ("-7", false)] {
-        let line = format!(r#"{{"tick":2,"event":{{"type":"pad_axis","pad":0,"axis":"left_stick_y","value":{value}}}}}"#);
+        let line =
+            format!(r#"{{"tick":2,"event":{{"type":"pad_axis","pad":0,"axis":"left_stick_y","value":{value}}}}}"#);
         let trace = valid_trace();
         let mut lines: Vec<&str> = trace.lines().collect();
         lines.insert(3, &line);

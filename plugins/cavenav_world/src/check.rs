@@ -4,7 +4,7 @@
 use cavenav_core::{CaveMap, Cell, Preset};
 use glam::{IVec2, UVec2, Vec2};
 
-use crate::goal::{cell_distance2, GOAL_MIN_GAP};
+use crate::goal::cell_distance2;
 use crate::{clearance_grid, touchable_cells, Location, MapFileProblem, WorldError};
 
 /// What [`check_map`] found about a map it accepted.
@@ -61,9 +61,9 @@ pub enum GoalCheck {
 /// 6. Without a goal cell, each episode draws one with [`crate::place_goal`], which draws only
 ///    among the free cells touchable from the start: a drawn goal is always reachable in the
 ///    same sense, and rule 4 leaves at least one such cell (the one under a centre the body
-///    reaches), so `place_goal` cannot fail on a map that passed. One of them must lie more
-///    than `radius + 2` cells from the start, where goals are drawn, else a goal would touch
-///    the body at the start: [`MapFileProblem::NoRoomForGoal`].
+///    reaches). One of them must lie beyond the body at the start (`place_goal` never draws
+///    a cell the body touches there, which would end the episode at once), else
+///    [`MapFileProblem::NoRoomForGoal`]; so `place_goal` cannot fail on a map that passed.
 ///
 /// Reachability is that of [`clearance_grid`]'s cell-centre model: it errs on the side of
 /// "unreachable" (a gap the body passes only off-centre counts as closed), so a map refused by
@@ -115,14 +115,15 @@ pub fn check_map(map: &CaveMap, preset: &Preset, path: &str) -> Result<MapCheck,
             // Never 0 after rule 4: the free cell of a reachable centre is touchable.
             let candidates =
                 map.cells().iter().zip(&touchable).filter(|&(cell, touch)| *cell == Cell::Free && *touch).count();
-            // `place_goal` draws among the cells beyond `reach` of the start; when there are
-            // none, the goal would touch the body at the start.
-            let reach = radius + GOAL_MIN_GAP;
+            // `place_goal` never draws a cell the body touches at the start; there must be one
+            // it does not.
             let away = map.cells().iter().zip(&touchable).enumerate().any(|(i, (cell, touch))| {
-                *cell == Cell::Free && *touch && cell_distance2(start, (i % width) as u32, (i / width) as u32) > reach * reach
+                *cell == Cell::Free
+                    && *touch
+                    && cell_distance2(start, (i % width) as u32, (i / width) as u32) > radius * radius
             });
             if !away {
-                return Err(err(MapFileProblem::NoRoomForGoal { radius, reach }));
+                return Err(err(MapFileProblem::NoRoomForGoal { radius }));
             }
             GoalCheck::Drawn { candidates }
         }
@@ -224,11 +225,13 @@ mod tests {
     #[test]
     fn a_map_with_no_room_for_a_goal_away_from_the_start_is_refused() {
         let preset = Preset::paper();
-        // A 3 x 3 room around the start: every cell lies within radius + 2 of it, so a drawn
-        // goal would touch the body at the start and every episode end at its first step.
+        // A 3 x 3 room around the start: the body touches all 9 cells there, so a drawn goal
+        // would end every episode at its first step.
         let p = problem(&room(3, 3, (2, 2), None), &preset);
-        assert!(matches!(p, MapFileProblem::NoRoomForGoal { .. }), "{p:?}");
-        assert!(p.to_string().contains("too near for a goal"), "{p}");
+        assert!(matches!(p, MapFileProblem::NoRoomForGoal { radius: 1.0 }), "{p:?}");
+        assert!(p.to_string().contains("end each episode at once"), "{p}");
+        let mut map = parse_text(&room(3, 3, (2, 2), None), "m").unwrap();
+        assert!(crate::place_goal(&mut map, 0, 1.0).is_err(), "no goal to draw");
         // Marked, the goal is the map's own: accepted. Roomier, a goal can be drawn.
         passes(&room(3, 3, (2, 2), Some((3, 3))), &preset);
         passes(&room(9, 3, (2, 2), None), &preset);
@@ -241,7 +244,9 @@ mod tests {
         let text = "; start = 3 3\n######\n#....#\n#....#\n#..S.#\n#....#\n######\n";
         let p = problem(text, &paper_with_radius(1.5));
         assert!(matches!(p, MapFileProblem::NoRoomForBody { radius: 1.5 }), "{p:?}");
-        assert!(passes(text, &paper_with_radius(1.45)).safe_centres > 0);
+        // A hair smaller, it fits at the centres 1.5 from the walls (and leaves the corner
+        // cells untouched at the start, where a goal can be drawn).
+        assert!(passes(text, &paper_with_radius(1.4)).safe_centres > 0);
     }
 
     #[test]
@@ -291,12 +296,14 @@ mod tests {
 
     #[test]
     fn a_drawn_goal_is_drawn_from_the_touchable_free_cells() {
-        // A 3 x 3 room: radius 1 fits at the centre only, and touches all 9 cells from there.
-        assert_eq!(passes(&room(3, 3, (2, 2), None), &Preset::paper()).goal, GoalCheck::Drawn { candidates: 9 });
-        let mut map = parse_text(&room(3, 3, (2, 2), None), "m").unwrap();
+        // A 5 x 3 room: radius 1 fits on the middle row only, and touches all 15 cells from
+        // there; those it touches at the start (2.5, 2.5) are never drawn.
+        assert_eq!(passes(&room(5, 3, (2, 2), None), &Preset::paper()).goal, GoalCheck::Drawn { candidates: 15 });
+        let mut map = parse_text(&room(5, 3, (2, 2), None), "m").unwrap();
         for seed in 0..50 {
             let goal = crate::place_goal(&mut map, seed, 1.0).unwrap();
-            assert!((1..=3).contains(&goal.x) && (1..=3).contains(&goal.y), "{goal}");
+            assert!((1..=5).contains(&goal.x) && (1..=3).contains(&goal.y), "{goal}");
+            assert!(crate::goal::cell_distance2(map.start, goal.x, goal.y) > 1.0, "{goal} touches the start");
         }
         for radius in [f32::NAN, 0.0, 8.0, 1e30] {
             assert!(matches!(check_map(&map, &paper_with_radius(radius), "m"), Err(WorldError::BadRadius(_))));

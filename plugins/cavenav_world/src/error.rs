@@ -158,17 +158,15 @@ pub enum MapFileProblem {
         /// The body radius.
         radius: f32,
     },
-    /// The map has no goal, and no cell the body can reach lies away from the start, where
-    /// goals are drawn: every episode would end at its first step.
+    /// The map has no goal, and every cell the body can reach touches it at the start: a
+    /// drawn goal would end every episode at its first step.
     #[error(
-        "the map has no goal (G), and every cell the body (radius {radius} cells) can reach is within \
-         {reach} cells of the start, too near for a goal: give the body more room, or mark a goal"
+        "the map has no goal (G), and the body (radius {radius} cells) touches every cell it can reach \
+         from where it starts: a goal drawn there would end each episode at once; give it more room, or mark a goal"
     )]
     NoRoomForGoal {
         /// The body radius.
         radius: f32,
-        /// How far from the start a drawn goal must be, in cells.
-        reach: f32,
     },
     /// The body cannot touch the map's goal cell from the start: every episode would time out.
     #[error(
@@ -292,8 +290,11 @@ pub enum WorldError {
         "the body radius {0} is not usable: it must be a positive, finite number of cells (below 8 for check_map)"
     )]
     BadRadius(f32),
-    /// No free cell can be touched by the body from the start, so no goal can be placed.
-    #[error("no free cell is reachable by a body of radius {radius} from the start")]
+    /// No free cell can be touched by the body from the start (other than those it touches
+    /// at the start), so no goal can be placed.
+    #[error(
+        "no free cell is reachable by a body of radius {radius} from the start, beyond the cells it touches there"
+    )]
     NoReachableCell {
         /// The body radius.
         radius: f32,

@@ -31,8 +31,8 @@ pub(crate) fn cell_distance2(p: Vec2, x: u32, y: u32) -> f32 {
 /// measure nothing and inflate success rates, so cells within reach of the body plus 2 cells
 /// are left out: at least a short drive is always needed. On the paper's
 /// maps that excludes about 50 of the ~1700 free cells (the 7 x 7 block around the start).
-/// When no cell lies that far (a tiny hand-made map), the rule falls back to every touchable
-/// free cell rather than failing.
+/// When no cell lies that far (a tiny hand-made map), the rule falls back to the touchable
+/// free cells the body does not touch at the start, and fails when there is none.
 ///
 /// The draw uses the `SeedStream::Goal` stream of `seed` ([`episode_rng`]), so the same seed and
 /// map give the same goal.
@@ -54,7 +54,9 @@ pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, Wo
         .map(|(i, _)| i)
         .collect();
     let beyond: Vec<usize> = free.iter().copied().filter(far).collect();
-    let candidates = if beyond.is_empty() { free } else { beyond };
+    // Without room beyond the gap, any cell the body does not touch at the start.
+    let untouched = |i: &usize| cell_distance2(start, *i as u32 % width, *i as u32 / width) > radius * radius;
+    let candidates = if beyond.is_empty() { free.into_iter().filter(untouched).collect() } else { beyond };
     let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;
     if count == 0 {
         return Err(WorldError::NoReachableCell { radius });
@@ -142,31 +144,35 @@ mod tests {
 
     #[test]
     fn a_room_too_small_for_the_gap_still_gets_a_goal() {
-        // 3 x 3 room: every cell is within reach of the start; fall back to any free cell.
+        // 3 x 3 room: every cell is within reach of the start; fall back to the free cells
+        // the body does not touch at the start: all but the middle one.
         let mut map = room(3, 3, Vec2::new(2.5, 2.5));
         let goals: std::collections::BTreeSet<_> =
             (0..300).map(|seed| place_goal(&mut map, seed, 0.4).unwrap().to_array()).collect();
-        assert_eq!(goals.len(), 9, "{goals:?}");
+        assert_eq!(goals.len(), 8, "{goals:?}");
+        assert!(!goals.contains(&[2, 2]), "{goals:?}");
+        // Radius 1 touches all 9 from the middle: no goal can be drawn.
+        assert!(matches!(place_goal(&mut map, 0, 1.0), Err(WorldError::NoReachableCell { .. })));
     }
 
     #[test]
     fn unreachable_cells_are_never_the_goal() {
-        // Left room 3 x 3 (body fits at its centre), right room behind a 1-cell slit.
-        let mut map = CaveMap::filled(11, 5, Cell::Wall);
+        // Left room 5 x 3 (body fits on its middle row), right room behind a 1-cell slit.
+        let mut map = CaveMap::filled(15, 5, Cell::Wall);
         for y in 1..4 {
-            for x in (1..4).chain(7..10) {
+            for x in (1..6).chain(9..14) {
                 map.set(x, y, Cell::Free);
             }
         }
-        for x in 4..7 {
+        for x in 6..9 {
             map.set(x, 2, Cell::Free);
         }
         map.start = Vec2::new(2.5, 2.5);
         for seed in 0..200 {
             let g = place_goal(&mut map, seed, 1.0).unwrap();
-            assert!(g.x <= 3, "seed {seed}: goal {g} behind the slit");
+            assert!(g.x <= 5, "seed {seed}: goal {g} behind the slit");
         }
-        map.start = Vec2::new(5.5, 2.5);
+        map.start = Vec2::new(7.5, 2.5);
         assert!(matches!(place_goal(&mut map, 0, 1.0), Err(WorldError::StartTooTight { .. })));
     }
 }
