@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 mod expert;
+mod external;
 mod geometry;
 mod guard;
 mod label;
@@ -18,6 +19,7 @@ use cavenav_core::{DriverAppExt, SensorReadback, SimTick, TickSystems};
 pub use expert::{
     contact_guard, decide_expert, expert_action, free_length, perceive, ExpertDriven, GoalSighting, Perception,
 };
+pub use external::{apply_external_actions, ExternalAction, ExternalDriven, ExternalDriverPlugin, EXTERNAL};
 pub use geometry::{disk_is_clear, swept_disk_is_clear, wall_distance};
 pub use guard::{guard_contacts, ContactGuard, ContactGuardPlugin, GuardSystems};
 pub use label::{label_expert, ExpertLabelsPlugin, LabelSystems};

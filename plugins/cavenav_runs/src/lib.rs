@@ -5,6 +5,7 @@ mod background;
 pub mod bench;
 pub mod collect;
 pub mod draw;
+pub mod envs;
 mod error;
 pub mod eval;
 pub mod pipeline;
@@ -19,6 +20,7 @@ pub mod train;
 
 pub use bench::{bench, BenchReport, BenchSpec};
 pub use collect::{collect, collect_with, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
+pub use envs::{EnvState, Envs, EpisodeChoice, Rewards};
 pub use error::{Context, Error, Result};
 pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};
 pub use pipeline::{pipeline, Counts, PipelineReport, PipelineSpec};

@@ -215,18 +215,8 @@ pub fn start_next_episodes(
                 continue;
             }
         };
-        *episode = Episode {
-            index: setup.index,
-            seed: setup.seed,
-            steps: 0,
-            max_steps: setup.max_steps,
-            distance: 0.0,
-            status: EpisodeStatus::Running,
-            recent_actions: Vec::new(),
-        };
-        let start = Pose { position: setup.map.start, heading_deg: setup.map.start_heading_deg };
-        *map = setup.map;
-        started.insert(entity, (start, setup.goal));
+        let start = begin_episode(setup, &mut episode, &mut map);
+        started.insert(entity, start);
     }
     for (in_env, mut pose, mut action, mut contacts) in &mut agents {
         if let Some((start, _)) = started.get(&in_env.0) {
@@ -240,4 +230,49 @@ pub fn start_next_episodes(
             goal.cell = *cell;
         }
     }
+}
+
+/// Starts `setup` in an environment: its [`Episode`] running from step 0 and its map in place.
+/// Returns the agent's start pose and the goal cell, which the caller gives the environment's
+/// agents (with a default `Action` and no `Contacts`) and goal, as [`start_next_episodes`] does.
+pub fn begin_episode(setup: EpisodeSetup, episode: &mut Episode, map: &mut CaveMap) -> (Pose, UVec2) {
+    *episode = Episode {
+        index: setup.index,
+        seed: setup.seed,
+        steps: 0,
+        max_steps: setup.max_steps,
+        distance: 0.0,
+        status: EpisodeStatus::Running,
+        recent_actions: Vec::new(),
+    };
+    let start = Pose { position: setup.map.start, heading_deg: setup.map.start_heading_deg };
+    *map = setup.map;
+    (start, setup.goal)
+}
+
+/// Starts `setup` in environment `env` of `world` now, outside the tick and the plan (for a
+/// runner that chooses each environment's episodes itself, such as a Gymnasium binding): the
+/// environment's episode and map, and its agents and goal, exactly as [`start_next_episodes`]
+/// sets them. Returns false when `env` is not an environment.
+pub fn start_episode(world: &mut World, env: Entity, setup: EpisodeSetup) -> bool {
+    let Ok(mut entity) = world.get_entity_mut(env) else { return false };
+    let (start, cell) = match entity.get_components_mut::<(&mut Episode, &mut CaveMap)>() {
+        Ok((mut episode, mut map)) => begin_episode(setup, &mut episode, &mut map),
+        Err(_) => return false,
+    };
+    let mut agents = world.query_filtered::<(&InEnv, &mut Pose, &mut Action, &mut Contacts), With<Agent>>();
+    for (in_env, mut pose, mut action, mut contacts) in agents.iter_mut(world) {
+        if in_env.0 == env {
+            *pose = start;
+            *action = Action::default();
+            *contacts = Contacts::default();
+        }
+    }
+    let mut goals = world.query::<(&InEnv, &mut Goal)>();
+    for (in_env, mut goal) in goals.iter_mut(world) {
+        if in_env.0 == env {
+            goal.cell = cell;
+        }
+    }
+    true
 }

@@ -1,0 +1,151 @@
+"""``cavenav.CaveEnv``: one cavenav environment as a ``gymnasium.Env``."""
+
+import numpy as np
+import gymnasium as gym
+from gymnasium import spaces
+
+from cavenav import _cavenav
+
+#: The actions, in the paper's order (``Discrete(3)``).
+ACTIONS = ("forward", "left", "right")
+#: ``info["outcome"]`` by the native outcome code.
+OUTCOMES = ("running", "goal", "crash", "timeout")
+
+
+def observation_space(camera_shape, rays):
+    """The observation space: ``camera`` (uint8 image) and ``lidar`` (ranges / max range)."""
+    return spaces.Dict(
+        {
+            "camera": spaces.Box(0, 255, camera_shape, np.uint8),
+            "lidar": spaces.Box(0.0, 1.0, (rays,), np.float32),
+        }
+    )
+
+
+def draw_master_seed(rng):
+    """A master seed from a numpy generator (for a reset without a seed)."""
+    return int(rng.integers(0, 2**63 - 1))
+
+
+class CaveEnv(gym.Env):
+    """A robot in a 2-D cave, a 20-ray LiDAR and a 64x64 camera, looking for the goal.
+
+    Episodes are those of ``cavenav eval``: ``reset(seed=S, options={"episode": i})`` starts
+    episode ``i`` of the suite under master seed ``S`` (same map, start, goal). A reset
+    without a seed runs the next episode index under the same master seed (a first reset
+    without one draws the master seed from ``np_random``).
+
+    Args:
+        suite: ``test1``, ``test2``, ``test3``, ``random``, ``caves``, ``approach``, or the path
+            of a map file (``.txt``/``.png``).
+        preset: a built-in preset (``paper``) or a TOML file.
+        render_mode: ``None`` or ``"rgb_array"`` (camera beside the top-down view).
+        reward_goal, reward_crash: added on reaching the goal / touching a wall (+1 / -1).
+        reward_step: added on every step (0; a negative value is a per-step cost).
+        sensors: ``cpu``, ``gpu`` or ``auto`` (None: the preset's backend; same readings).
+        render_size: height in pixels of a rendered frame.
+
+    ``terminated`` is true on the goal or a crash, ``truncated`` at the suite's step limit.
+    ``info``: ``outcome`` (``running``/``goal``/``crash``/``timeout``), ``steps``, ``pose``
+    (x, y in cells, heading in degrees), ``expert_action`` (the scripted expert's action in
+    this state: DAgger labels), ``episode``, ``episode_seed``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        suite="test1",
+        preset="paper",
+        render_mode=None,
+        reward_goal=1.0,
+        reward_crash=-1.0,
+        reward_step=0.0,
+        sensors=None,
+        render_size=256,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = int(render_size)
+        self._config = dict(
+            sensors=sensors, reward_goal=reward_goal, reward_crash=reward_crash, reward_step=reward_step
+        )
+        self._preset = preset
+        self._native = _cavenav.Envs(1, preset, **self._config)
+        self._suite = suite
+        self.max_steps = self._native.max_steps(suite)
+        self.observation_space = observation_space(self._native.camera_shape, self._native.lidar_rays)
+        self.action_space = spaces.Discrete(3)
+        self._master = None
+        self._episode = -1
+        self._ended = True
+
+    def _unpack(self, arrays):
+        camera, lidar, reward, terminated, truncated, outcome, steps, pose, expert, episode, seed = arrays
+        obs = {"camera": camera[0], "lidar": lidar[0]}
+        info = {
+            "outcome": OUTCOMES[int(outcome[0])],
+            "steps": int(steps[0]),
+            "pose": pose[0],
+            "expert_action": int(expert[0]),
+            "episode": int(episode[0]),
+            "episode_seed": int(seed[0]),
+        }
+        return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def reset(self, *, seed=None, options=None):
+        """Starts an episode. ``options``: ``suite`` or ``map`` (a map file), ``episode``
+        (index), ``preset`` (a preset name or file: rebuilds the environment)."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"suite", "map", "episode", "preset"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}: use suite, map, episode, preset")
+        if "suite" in options and "map" in options:
+            raise ValueError("give either the `suite` or the `map` option, not both")
+        if "preset" in options and options["preset"] != self._preset:
+            self._native = _cavenav.Envs(1, options["preset"], **self._config)
+            self._preset = options["preset"]
+        suite = options.get("map", options.get("suite", self._suite))
+        self.max_steps = self._native.max_steps(str(suite))
+        self._suite = str(suite)
+        if seed is not None:
+            self._master = int(seed)
+            self._episode = -1
+        elif self._master is None:
+            self._master = draw_master_seed(self.np_random)
+        episode = options.get("episode", self._episode + 1)
+        if int(episode) < 0:
+            raise ValueError(f"the episode index must be at least 0, not {episode}")
+        self._episode = int(episode)
+        arrays = self._native.reset([0], self._suite, [self._master], [self._episode])
+        self._ended = False
+        obs, _, _, _, info = self._unpack(arrays)
+        return obs, info
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            value = np.asarray(action)
+            if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+                raise ValueError(f"the action must be an integer 0, 1 or 2, not {action!r}")
+        actions = np.array([int(action)], dtype=np.int64)
+        arrays = self._native.step(actions)
+        obs, reward, terminated, truncated, info = self._unpack(arrays)
+        self._ended = terminated or truncated
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._native.render(0, self.render_size)
+        return None
+
+    @property
+    def suite(self):
+        """The suite (or map file) of the current episode."""
+        return self._suite
+
+    @property
+    def master_seed(self):
+        """The master seed of the current episode (``cavenav eval --seed``)."""
+        return self._master

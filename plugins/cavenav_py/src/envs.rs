@@ -1,0 +1,207 @@
+//! `cavenav._cavenav.Envs`: N environments in one App, stepped with a numpy array of actions.
+//! The Gymnasium classes (`cavenav.CaveEnv`, `cavenav.VectorCaveEnv`) are built on it.
+
+use cavenav_runs::{EnvState, EpisodeChoice, Rewards};
+use numpy::{PyArray1, PyArray2, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+use crate::errors::to_py;
+
+/// The outcome codes of `Envs.step`'s `outcome` array.
+const RUNNING: u8 = 0;
+
+/// N environments stepped from outside (see `cavenav_runs::Envs`).
+#[pyclass(module = "cavenav._cavenav")]
+pub struct Envs {
+    inner: cavenav_runs::Envs,
+}
+
+/// Episodes to start: environment slots, the suite, master seeds and episode indices.
+fn choices(
+    inner: &mut cavenav_runs::Envs,
+    slots: &[usize],
+    suite: &str,
+    seeds: &[u64],
+    episodes: &[u64],
+) -> PyResult<Vec<(usize, EpisodeChoice)>> {
+    if seeds.len() != slots.len() || episodes.len() != slots.len() {
+        return Err(pyo3::exceptions::PyValueError::new_err("one seed and one episode per environment reset"));
+    }
+    if slots.is_empty() {
+        return Ok(Vec::new());
+    }
+    let suite = inner.suite(suite).map_err(to_py)?;
+    Ok(slots
+        .iter()
+        .zip(seeds.iter().zip(episodes))
+        .map(|(&slot, (&seed, &episode))| (slot, EpisodeChoice { suite: suite.clone(), seed, episode }))
+        .collect())
+}
+
+fn outcome_code(state: &EnvState) -> u8 {
+    match state.outcome {
+        None => RUNNING,
+        Some(cavenav_core::Outcome::Goal) => 1,
+        Some(cavenav_core::Outcome::Crash) => 2,
+        Some(cavenav_core::Outcome::Timeout) => 3,
+    }
+}
+
+impl Envs {
+    /// The observation and state arrays: `(camera, lidar, reward, terminated, truncated,
+    /// outcome, steps, pose, expert_action, episode, episode_seed)`.
+    fn arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let n = self.inner.len();
+        let [h, w, c] = self.inner.camera_shape();
+        let camera = PyArray4::<u8>::zeros(py, [n, h, w, c], false);
+        let lidar = PyArray2::<f32>::zeros(py, [n, self.inner.lidar_rays()], false);
+        {
+            let mut cam = camera.readwrite();
+            let mut lid = lidar.readwrite();
+            let cam = cam.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+            let lid = lid.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+            self.inner.observe(cam, lid).map_err(to_py)?;
+        }
+        let states = self.inner.states();
+        let column = |f: &dyn Fn(&EnvState) -> f32| states.iter().map(f).collect::<Vec<_>>();
+        let reward = PyArray1::from_vec(py, column(&|s| s.reward));
+        let terminated = PyArray1::from_vec(py, states.iter().map(|s| s.terminated).collect());
+        let truncated = PyArray1::from_vec(py, states.iter().map(|s| s.truncated).collect());
+        let outcome = PyArray1::from_vec(py, states.iter().map(outcome_code).collect());
+        let steps = PyArray1::from_vec(py, states.iter().map(|s| s.steps as i64).collect());
+        let pose = PyArray1::from_vec(py, states.iter().flat_map(|s| s.pose).collect()).reshape([n, 3])?;
+        let expert = PyArray1::from_vec(py, states.iter().map(|s| s.expert_action as i64).collect());
+        let episode = PyArray1::from_vec(py, states.iter().map(|s| s.episode).collect());
+        let seed = PyArray1::from_vec(py, states.iter().map(|s| s.episode_seed).collect());
+        PyTuple::new(
+            py,
+            [
+                camera.into_any(),
+                lidar.into_any(),
+                reward.into_any(),
+                terminated.into_any(),
+                truncated.into_any(),
+                outcome.into_any(),
+                steps.into_any(),
+                pose.into_any(),
+                expert.into_any(),
+                episode.into_any(),
+                seed.into_any(),
+            ],
+        )
+    }
+}
+
+#[pymethods]
+impl Envs {
+    /// `num_envs` idle environments under `preset` (a built-in name or a TOML file), sensed
+    /// by `sensors` (`cpu`, `gpu`, `auto`; None: the preset's), with the reward scheme
+    /// `reward_goal`, `reward_crash`, `reward_step`.
+    #[new]
+    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0))]
+    fn new(
+        py: Python<'_>,
+        num_envs: u32,
+        preset: &str,
+        sensors: Option<&str>,
+        reward_goal: f32,
+        reward_crash: f32,
+        reward_step: f32,
+    ) -> PyResult<Self> {
+        let sensors = match sensors {
+            None => None,
+            Some("cpu") => Some(cavenav_core::SensorChoice::Cpu),
+            Some("gpu") => Some(cavenav_core::SensorChoice::Gpu),
+            Some("auto") => Some(cavenav_core::SensorChoice::Auto),
+            Some(other) => {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "no sensor backend `{other}`: choose from cpu, gpu, auto"
+                )));
+            }
+        };
+        let rewards = Rewards { goal: reward_goal, crash: reward_crash, step: reward_step };
+        let inner = py.detach(|| cavenav_runs::Envs::new(num_envs, preset, sensors, rewards)).map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    /// The number of environments.
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Camera shape `(height, width, 3)`.
+    #[getter]
+    fn camera_shape(&self) -> (usize, usize, usize) {
+        let [h, w, c] = self.inner.camera_shape();
+        (h, w, c)
+    }
+
+    /// LiDAR rays.
+    #[getter]
+    fn lidar_rays(&self) -> usize {
+        self.inner.lidar_rays()
+    }
+
+    /// The step limit of `suite`'s episodes (resolving it, so a bad name or map file raises).
+    fn max_steps(&mut self, py: Python<'_>, suite: &str) -> PyResult<u32> {
+        let inner = &mut self.inner;
+        py.detach(|| inner.suite(suite)).map(|s| s.max_steps).map_err(to_py)
+    }
+
+    /// The suite's name in reports (a map file's includes its content hash).
+    fn suite_name(&mut self, py: Python<'_>, suite: &str) -> PyResult<String> {
+        let inner = &mut self.inner;
+        py.detach(|| inner.suite(suite)).map(|s| s.name.clone()).map_err(to_py)
+    }
+
+    /// Starts episode `episodes[i]` of `suite` under master seed `seeds[i]` in environment
+    /// `slots[i]`, and returns the arrays (see `step`).
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        slots: Vec<usize>,
+        suite: &str,
+        seeds: Vec<u64>,
+        episodes: Vec<u64>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let inner = &mut self.inner;
+        py.detach(|| {
+            let chosen = choices(inner, &slots, suite, &seeds, &episodes)?;
+            inner.reset(&chosen).map_err(to_py)
+        })?;
+        self.arrays(py)
+    }
+
+    /// Steps every environment with its action (int64 array of length N), after starting the
+    /// episodes given as in `reset` (those environments ignore their action). Returns
+    /// `(camera, lidar, reward, terminated, truncated, outcome, steps, pose, expert_action,
+    /// episode, episode_seed)`; `outcome` is 0 running, 1 goal, 2 crash, 3 timeout.
+    #[pyo3(signature = (actions, slots=Vec::new(), suite="", seeds=Vec::new(), episodes=Vec::new()))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+        slots: Vec<usize>,
+        suite: &str,
+        seeds: Vec<u64>,
+        episodes: Vec<u64>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let actions = actions.to_vec().map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
+        let inner = &mut self.inner;
+        py.detach(|| {
+            let chosen = choices(inner, &slots, suite, &seeds, &episodes)?;
+            inner.step(&actions, &chosen).map_err(to_py)
+        })?;
+        self.arrays(py)
+    }
+
+    /// Environment `slot`'s picture: its camera beside the top-down view, `size` pixels high,
+    /// as a `(height, width, 3)` uint8 array.
+    fn render<'py>(&self, py: Python<'py>, slot: usize, size: u32) -> PyResult<Bound<'py, PyAny>> {
+        let img = self.inner.render(slot, size).map_err(to_py)?;
+        let (w, h) = img.dimensions();
+        let flat = PyArray1::from_vec(py, img.into_raw());
+        Ok(flat.reshape([h as usize, w as usize, 3])?.into_any())
+    }
+}
