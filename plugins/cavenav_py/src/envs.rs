@@ -2,9 +2,10 @@
 //! The Gymnasium classes (`cavenav.CaveEnv`, `cavenav.VectorCaveEnv`) are built on it.
 
 use cavenav_runs::{EnvState, EpisodeChoice, Rewards};
-use numpy::{PyArray1, PyArray2, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyDict, PyTuple};
 
 use crate::errors::to_py;
 
@@ -90,6 +91,36 @@ impl Envs {
                 seed.into_any(),
             ],
         )
+    }
+}
+
+impl Envs {
+    /// Environment 0 as Gymnasium's single-env values: `(obs, reward, terminated, truncated,
+    /// info)`, with native Python numbers and strings (the fast path of `CaveEnv`).
+    fn single<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let [h, w, c] = self.inner.camera_shape();
+        let rays = self.inner.lidar_rays();
+        let camera = PyArray3::<u8>::zeros(py, [h, w, c], false);
+        let lidar = PyArray1::<f32>::zeros(py, [rays], false);
+        if self.inner.len() == 1 {
+            let mut cam = camera.readwrite();
+            let mut lid = lidar.readwrite();
+            let cam = cam.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+            let lid = lid.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+            self.inner.observe(cam, lid).map_err(to_py)?;
+        }
+        let state = self.inner.states()[0];
+        let obs = PyDict::new(py);
+        obs.set_item(intern!(py, "camera"), camera)?;
+        obs.set_item(intern!(py, "lidar"), lidar)?;
+        let info = PyDict::new(py);
+        info.set_item(intern!(py, "outcome"), cavenav_runs::envs::outcome_name(state.outcome))?;
+        info.set_item(intern!(py, "steps"), state.steps)?;
+        info.set_item(intern!(py, "pose"), PyArray1::from_slice(py, &state.pose))?;
+        info.set_item(intern!(py, "expert_action"), state.expert_action)?;
+        info.set_item(intern!(py, "episode"), state.episode)?;
+        info.set_item(intern!(py, "episode_seed"), state.episode_seed)?;
+        (obs, state.reward, state.terminated, state.truncated, info).into_pyobject(py)
     }
 }
 
@@ -194,6 +225,32 @@ impl Envs {
             inner.step(&actions, &chosen).map_err(to_py)
         })?;
         self.arrays(py)
+    }
+
+    /// Starts episode `episode` of `suite` under master seed `seed` in the only environment;
+    /// returns `(obs, info)` (`CaveEnv.reset`).
+    fn reset_one<'py>(
+        &mut self,
+        py: Python<'py>,
+        suite: &str,
+        seed: u64,
+        episode: u64,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let inner = &mut self.inner;
+        py.detach(|| {
+            let chosen = choices(inner, &[0], suite, &[seed], &[episode])?;
+            inner.reset(&chosen).map_err(to_py)
+        })?;
+        let out = self.single(py)?;
+        (out.get_item(0)?, out.get_item(4)?).into_pyobject(py)
+    }
+
+    /// Steps the only environment with `action`; returns `(obs, reward, terminated,
+    /// truncated, info)` (`CaveEnv.step`).
+    fn step_one<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Bound<'py, PyTuple>> {
+        let inner = &mut self.inner;
+        py.detach(|| inner.step(&[action], &[])).map_err(to_py)?;
+        self.single(py)
     }
 
     /// Environment `slot`'s picture: its camera beside the top-down view, `size` pixels high,

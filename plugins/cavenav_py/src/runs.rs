@@ -7,17 +7,20 @@ use crate::errors::{bad_spec, to_py};
 
 /// Parses `spec` (a JSON object of the spec's fields), runs `run` without the GIL and returns
 /// its report as JSON.
-fn run_json<S, R>(py: Python<'_>, name: &str, spec: &str, run: impl Ungil + FnOnce(&S) -> cavenav_runs::Result<R>) -> PyResult<String>
+fn run_json<S, R>(
+    py: Python<'_>,
+    name: &str,
+    spec: &str,
+    run: impl Send + FnOnce(&S) -> cavenav_runs::Result<R>,
+) -> PyResult<String>
 where
-    S: serde::de::DeserializeOwned + Ungil,
-    R: serde::Serialize + Ungil,
+    S: serde::de::DeserializeOwned + Sync,
+    R: serde::Serialize + Send,
 {
     let spec: S = serde_json::from_str(spec).map_err(|e| bad_spec(name, e))?;
     let report = py.detach(|| run(&spec)).map_err(to_py)?;
     serde_json::to_string(&report).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
 }
-
-use pyo3::marker::Ungil;
 
 /// `cavenav_runs::evaluate` of an `EvalSpec` given as JSON; the `EvalReport` as JSON.
 #[pyfunction]

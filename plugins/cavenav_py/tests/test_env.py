@@ -1,6 +1,7 @@
 """CaveEnv: Gymnasium's checker, seeding, rewards, rendering and errors."""
 
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -9,9 +10,13 @@ from gymnasium.utils.env_checker import check_env
 
 import cavenav
 
+MAPS = Path(__file__).resolve().parents[3] / "assets" / "maps"
+
 
 def test_check_env_passes_without_a_warning():
-    env = cavenav.CaveEnv(render_mode="rgb_array")
+    # Made through gymnasium.make so that it has a spec (the checker then tries every render
+    # mode), checked unwrapped (a wrapped env is a warning of its own).
+    env = gym.make("cavenav/Cave-v0", render_mode="rgb_array").unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env, skip_render_check=False)
@@ -78,8 +83,8 @@ def test_reset_options_choose_the_suite_map_and_episode(tmp_path):
     assert a["episode"] == 4 and a["episode_seed"] == b["episode_seed"]
     _, c = env.reset()
     assert c["episode"] == 5, "a reset without a seed runs the next episode"
-    path = tmp_path / "box.txt"
-    path.write_text("\n".join(["##########", "#S.......#", "#........#", "#.......G#", "##########"]) + "\n")
+    path = tmp_path / "copy.txt"
+    path.write_text((MAPS / "test2.txt").read_text())
     _, d = env.reset(seed=0, options={"map": str(path)})
     assert env.suite == str(path) and d["steps"] == 0
 

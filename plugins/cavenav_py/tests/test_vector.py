@@ -52,8 +52,8 @@ def test_vector_envs_are_the_single_envs_episodes_and_seeds_repeat():
     env = cavenav.CaveEnv(suite="random")
     obs, _ = env.reset(seed=9, options={"episode": 1})
     single = [obs["lidar"].copy()]
-    for a in actions[:, 1]:
-        obs, _, term, trunc, _ = env.step(int(a))
+    for action in actions[:, 1]:
+        obs, _, term, trunc, _ = env.step(int(action))
         single.append(obs["lidar"].copy())
         if term or trunc:
             break

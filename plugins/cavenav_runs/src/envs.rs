@@ -85,7 +85,7 @@ pub struct EnvState {
 
 /// N environments in one App, stepped with one action each.
 pub struct Envs {
-    app: App,
+    world: World,
     preset: Preset,
     envs: Vec<Entity>,
     agents: Vec<Entity>,
@@ -125,17 +125,19 @@ impl Envs {
         );
         app.finish();
         app.cleanup();
-        let envs = spawn_environments(app.world_mut(), n, EXTERNAL).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        // The schedules live in the world; the App itself (its runner) is not `Send`.
+        let mut world = std::mem::take(app.world_mut());
+        let envs = spawn_environments(&mut world, n, EXTERNAL).map_err(|e| crate::Error::Invalid(e.to_string()))?;
         let mut agents = vec![Entity::PLACEHOLDER; envs.len()];
-        let mut query = app.world_mut().query::<(Entity, &cavenav_core::InEnv, &cavenav_core::Agent)>();
-        for (agent, in_env, _) in query.iter(app.world()) {
+        let mut query = world.query::<(Entity, &cavenav_core::InEnv, &cavenav_core::Agent)>();
+        for (agent, in_env, _) in query.iter(&world) {
             if let Some(slot) = envs.iter().position(|e| *e == in_env.0) {
                 agents[slot] = agent;
             }
         }
         let count = envs.len();
         Ok(Self {
-            app,
+            world,
             preset,
             envs,
             agents,
@@ -195,10 +197,10 @@ impl Envs {
                 ))
             })?;
             // The expert on caves explores as the caves settings say (as in `cavenav eval`).
-            if *self.app.world().resource::<Preset>() != preset {
-                self.app.insert_resource(preset);
+            if *self.world.resource::<Preset>() != preset {
+                self.world.insert_resource(preset);
             }
-            start_episode(self.app.world_mut(), self.envs[*slot], setup);
+            start_episode(&mut self.world, self.envs[*slot], setup);
             self.started[*slot] = true;
             self.states[*slot] = EnvState::default();
         }
@@ -227,7 +229,7 @@ impl Envs {
             }
             chosen.push(action);
         }
-        let world = self.app.world_mut();
+        let world = &mut self.world;
         for (slot, action) in chosen.into_iter().enumerate() {
             if !resetting[slot]
                 && let Some(mut next) = world.get_mut::<ExternalAction>(self.agents[slot])
@@ -235,7 +237,7 @@ impl Envs {
                 next.0 = Some(action);
             }
         }
-        world.insert_resource(Half::Act);
+        *world.resource_mut::<Half>() = Half::Act;
         world.run_schedule(SimTick);
         let ended = std::mem::take(&mut world.resource_mut::<EpisodeLog>().ended);
         let mut finished = Vec::new();
@@ -247,13 +249,9 @@ impl Envs {
             state.truncated = end.outcome == Outcome::Timeout;
             finished.push(slot);
         }
-        for slot in 0..n {
-            if resetting[slot] {
-                continue;
-            }
-            let outcome = self.states[slot].outcome;
-            self.states[slot].reward = self.rewards.step
-                + match outcome {
+        for (state, _) in self.states.iter_mut().zip(&resetting).filter(|(_, resetting)| !**resetting) {
+            state.reward = self.rewards.step
+                + match state.outcome {
                     Some(Outcome::Goal) => self.rewards.goal,
                     Some(Outcome::Crash) => self.rewards.crash,
                     _ => 0.0,
@@ -278,13 +276,13 @@ impl Envs {
     /// Runs the sensing half, the environments whose episode just ended included (their final
     /// observation), and reads every environment's state.
     fn sense(&mut self, finished: &[usize]) {
-        let world = self.app.world_mut();
+        let world = &mut self.world;
         for &slot in finished {
             if let Some(mut episode) = world.get_mut::<Episode>(self.envs[slot]) {
                 episode.status = EpisodeStatus::Running;
             }
         }
-        world.insert_resource(Half::Sense);
+        *world.resource_mut::<Half>() = Half::Sense;
         world.run_schedule(SimTick);
         for &slot in finished {
             if let Some(mut episode) = world.get_mut::<Episode>(self.envs[slot]) {
@@ -324,7 +322,7 @@ impl Envs {
         let n = self.envs.len();
         ensure!(camera.len() == n * frame && lidar.len() == n * rays, "observation buffers of the wrong size");
         let max_range = self.preset.lidar.max_range;
-        let world = self.app.world();
+        let world = &self.world;
         for (slot, agent) in self.agents.iter().enumerate() {
             let agent = world.entity(*agent);
             let out = &mut camera[slot * frame..(slot + 1) * frame];
@@ -349,15 +347,16 @@ impl Envs {
     /// top-down view of its map at the same height (`size x width x 3`, row-major RGB).
     pub fn render(&self, slot: usize, size: u32) -> Result<image::RgbImage> {
         ensure!(slot < self.envs.len(), "environment {slot} does not exist (there are {})", self.envs.len());
-        let world = self.app.world();
+        let world = &self.world;
         let camera = world.get::<Camera>(self.agents[slot]).cloned().unwrap_or_default();
         let map = world.get::<cavenav_core::CaveMap>(self.envs[slot]);
         let cells = map.map_or(1, |m| m.height().max(1));
-        let px = (size / cells).max(1);
+        let px = size.div_ceil(cells).max(1);
         let view = crate::draw::agent_top_down(world, self.agents[slot], &[], &self.preset, px)
             .unwrap_or_else(|| image::RgbImage::new(px, px));
         let scale = (view.height() / camera.height.max(1)).max(1);
-        let cam = if camera.height > 0 { crate::draw::camera_image(&camera, scale) } else { image::RgbImage::new(1, 1) };
+        let cam =
+            if camera.height > 0 { crate::draw::camera_image(&camera, scale) } else { image::RgbImage::new(1, 1) };
         let height = view.height().max(cam.height());
         let mut out = image::RgbImage::new(cam.width() + view.width(), height);
         image::imageops::replace(&mut out, &cam, 0, 0);

@@ -366,6 +366,7 @@ impl EvalReport {
     /// (see [`crate::plot`]).
     pub fn write_dir(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(io(format!("cannot create directory {}", dir.display())))?;
+        #[cfg_attr(not(feature = "plots"), allow(unused_mut))]
         let mut md = self.markdown();
         #[cfg(feature = "plots")]
         {

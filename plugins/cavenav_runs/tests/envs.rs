@@ -17,7 +17,8 @@ fn drive_with_labels(envs: &mut Envs) -> EnvState {
 
 #[test]
 fn the_experts_labels_replay_cavenav_eval_episode_by_episode() {
-    let spec = EvalSpec { suites: vec!["test1".into(), "caves".into()], episodes: 3, envs: 2, seed: 11, ..Default::default() };
+    let spec =
+        EvalSpec { suites: vec!["test1".into(), "caves".into()], episodes: 3, envs: 2, seed: 11, ..Default::default() };
     let report = evaluate(&spec, &Silent).unwrap();
     let mut envs = Envs::new(1, "paper", None, Rewards::default()).unwrap();
     for suite_report in &report.suites {
@@ -40,7 +41,8 @@ fn bad_actions_and_steps_after_the_end_are_errors() {
     let err = envs.step(&[0, 0], &[]).unwrap_err().to_string();
     assert_eq!(err, "environment 0 has no episode yet: call reset() first");
     let suite = envs.suite("test1").unwrap();
-    let choices: Vec<_> = (0..2).map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 0, episode: i as u64 })).collect();
+    let choices: Vec<_> =
+        (0..2).map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 0, episode: i as u64 })).collect();
     envs.reset(&choices).unwrap();
     assert_eq!(
         envs.step(&[0, 3], &[]).unwrap_err().to_string(),

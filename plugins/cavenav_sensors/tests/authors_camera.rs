@@ -20,7 +20,6 @@ fn cosine(c: u32) -> f64 {
     f64::from(direction_deg(fan_offset_deg(c, 64, 120.0)).x)
 }
 
-
 fn paper() -> CameraRenderer {
     CameraRenderer::new(&Preset::paper().camera).unwrap()
 }

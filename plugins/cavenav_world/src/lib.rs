@@ -21,8 +21,8 @@ pub use caves::{generate_caves, CavesMap};
 pub use check::{check_map, GoalCheck, MapCheck};
 pub use clearance::{clearance_grid, reachable_centres, touchable_cells};
 pub use episodes::{
-    begin_episode, name_hash, spawn_environments, start_episode, start_next_episodes, EpisodePlan, EpisodeSetup, EpisodesPlugin, EpisodesSystems,
-    MapSource, Suite,
+    begin_episode, name_hash, spawn_environments, start_episode, start_next_episodes, EpisodePlan, EpisodeSetup,
+    EpisodesPlugin, EpisodesSystems, MapSource, Suite,
 };
 pub use error::{Location, MapFileProblem, WorldError};
 pub use files::{load_map, save_map, MapFormat};

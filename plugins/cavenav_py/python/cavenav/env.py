@@ -79,20 +79,6 @@ class CaveEnv(gym.Env):
         self.action_space = spaces.Discrete(3)
         self._master = None
         self._episode = -1
-        self._ended = True
-
-    def _unpack(self, arrays):
-        camera, lidar, reward, terminated, truncated, outcome, steps, pose, expert, episode, seed = arrays
-        obs = {"camera": camera[0], "lidar": lidar[0]}
-        info = {
-            "outcome": OUTCOMES[int(outcome[0])],
-            "steps": int(steps[0]),
-            "pose": pose[0],
-            "expert_action": int(expert[0]),
-            "episode": int(episode[0]),
-            "episode_seed": int(seed[0]),
-        }
-        return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def reset(self, *, seed=None, options=None):
         """Starts an episode. ``options``: ``suite`` or ``map`` (a map file), ``episode``
@@ -119,21 +105,14 @@ class CaveEnv(gym.Env):
         if int(episode) < 0:
             raise ValueError(f"the episode index must be at least 0, not {episode}")
         self._episode = int(episode)
-        arrays = self._native.reset([0], self._suite, [self._master], [self._episode])
-        self._ended = False
-        obs, _, _, _, info = self._unpack(arrays)
-        return obs, info
+        return self._native.reset_one(self._suite, self._master, self._episode)
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if type(action) is not int and not isinstance(action, np.integer):
             value = np.asarray(action)
             if value.shape != () or not np.issubdtype(value.dtype, np.integer):
                 raise ValueError(f"the action must be an integer 0, 1 or 2, not {action!r}")
-        actions = np.array([int(action)], dtype=np.int64)
-        arrays = self._native.step(actions)
-        obs, reward, terminated, truncated, info = self._unpack(arrays)
-        self._ended = terminated or truncated
-        return obs, reward, terminated, truncated, info
+        return self._native.step_one(int(action))
 
     def render(self):
         if self.render_mode == "rgb_array":
