@@ -52,18 +52,29 @@ def main():
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--counts", default="1,16,256,1024", help="vector env counts")
     parser.add_argument("--suite", default="random")
+    parser.add_argument("--repeats", type=int, default=2, help="best of this many, alternating Rust and Python")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; suite {args.suite}")
     rust_steps = max(20_000, int(20_000 * args.seconds))
-    report = cavenav.bench(envs=counts, agent_steps=rust_steps, suite=args.suite)
-    rust = {run["envs"]: run["agent_steps_per_s"] for run in report["runs"]}
-    single = time_single(args.suite, args.seconds)
-    print(f"CaveEnv (1 env, a Python call per step): {single:>12,.0f} steps/s  (cavenav bench, 1 env: {rust[counts[0]]:,.0f})")
+
+    def rust(n):
+        report = cavenav.bench(envs=[n], agent_steps=max(rust_steps, 40 * n), suite=args.suite)
+        return report["runs"][0]["agent_steps_per_s"]
+
+    def best(f):
+        return max(f() for _ in range(args.repeats))
+
+    # Each Python figure is measured right after its Rust figure, so that a machine shared
+    # with other work slows both alike.
+    rust_one = best(lambda: rust(1))
+    single = best(lambda: time_single(args.suite, args.seconds))
+    print(f"CaveEnv (1 env, a Python call per step): {single:>10,.0f} steps/s; cavenav bench, 1 env: {rust_one:,.0f}")
     print(f"{'N':>6} {'VectorCaveEnv':>15} {'cavenav bench':>15} {'ratio':>7}")
     for n in counts:
-        vec = time_vector(n, args.suite, args.seconds)
-        print(f"{n:>6} {vec:>15,.0f} {rust[n]:>15,.0f} {vec / rust[n]:>7.0%}")
+        r = best(lambda: rust(n))
+        vec = best(lambda: time_vector(n, args.suite, args.seconds))
+        print(f"{n:>6} {vec:>15,.0f} {r:>15,.0f} {vec / r:>7.0%}")
 
 
 if __name__ == "__main__":

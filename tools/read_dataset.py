@@ -3,11 +3,12 @@
 
 Usage: python3 tools/read_dataset.py DIR [--quiet]
 
-Reads DIR/meta/info.json, DIR/meta/episodes.jsonl (a last line cut short by a crash is
-ignored, as cavenav does) and every DIR/data/chunk-*.safetensors the index names. Checks that
+Reads the dataset through cavenav.Dataset (DIR/meta/info.json, DIR/meta/episodes.jsonl, a last
+line cut short by a crash ignored, as cavenav does) and every DIR/data/chunk-*.safetensors the
+index names (memory-mapped). Checks that
 each chunk holds every declared tensor with shape [length, ...] and the declared dtype, that
 labels are 0..2, frame_index increases and episode_index matches. Exits 1 on any problem.
-Needs: pip install numpy safetensors
+Needs: the cavenav package (pip install ./plugins/cavenav_py)
 """
 
 import argparse
@@ -17,17 +18,11 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from safetensors.numpy import load_file
 
-SCHEMA_VERSION = 1
+import cavenav
+from cavenav.dataset import SCHEMA_VERSION, read_safetensors
+
 DTYPES = {"u8": np.uint8, "f32": np.float32}
-
-
-def read_index(path: Path) -> list:
-    """Complete lines of the episode index (each ends in a newline)."""
-    text = path.read_text() if path.exists() else ""
-    complete = text[: text.rfind("\n") + 1]
-    return [json.loads(line) for line in complete.splitlines()]
 
 
 def check_chunk(tensors: dict, record: dict, info: dict) -> list:
@@ -64,18 +59,19 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true", help="do not list every episode")
     args = parser.parse_args()
 
-    info_path = args.dir / "meta" / "info.json"
-    info = json.loads(info_path.read_text())
-    if info.get("schema_version") != SCHEMA_VERSION:
-        print(f"{info_path}: schema version {info.get('schema_version')}, this script reads {SCHEMA_VERSION}")
+    try:
+        dataset = cavenav.Dataset(args.dir)
+    except (OSError, ValueError) as error:
+        print(f"{args.dir}: {error} (this script reads schema version {SCHEMA_VERSION})")
         return 1
+    info = dataset.info
     print(f"dataset {args.dir}: preset {info['preset']!r}, {info['fps']} fps, labels {info['labels']}")
     for spec in info["observations"]:
         print(f"  {spec['name']:<14} {spec['dtype']} {spec['shape']} {spec['kind']}, network sees value / {spec['normaliser']}")
     for name, settings in info["sensors"].items():
         print(f"  sensor {name}: {json.dumps(settings)}")
 
-    episodes = read_index(args.dir / "meta" / "episodes.jsonl")
+    episodes = dataset.episodes
     names = info["action_names"]
     histograms = {label: np.zeros(len(names), dtype=np.int64) for label in info["labels"]}
     outcomes = Counter()
@@ -91,7 +87,7 @@ def main() -> int:
                 f"  {record['outcome']:<7}  {record['driver']:<6}  {record['suite']}  {record['chunk']}"
             )
         try:
-            tensors = load_file(str(path))
+            tensors = read_safetensors(path)
         except Exception as error:  # a missing or truncated file: report it and go on
             problems.append(f"{path}: cannot read: {error}")
             continue

@@ -15,7 +15,8 @@ use cavenav_core::{
 };
 use cavenav_drivers::{ExpertLabelsPlugin, ExternalAction, ExternalDriverPlugin, EXTERNAL};
 use cavenav_judge::EpisodeLog;
-use cavenav_world::{spawn_environments, start_episode, Suite};
+use cavenav_world::{spawn_environments, start_episode, EpisodeSetup, Suite};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -186,23 +187,35 @@ impl Envs {
     }
 
     fn start(&mut self, choices: &[(usize, EpisodeChoice)]) -> Result<()> {
-        for (slot, choice) in choices {
-            ensure!(*slot < self.envs.len(), "environment {slot} does not exist (there are {})", self.envs.len());
-            let preset = suite_preset(&choice.suite, &self.preset);
-            let setup = choice.suite.setup(&preset, choice.seed, choice.episode).map_err(|e| {
-                let seed = choice.suite.episode_seed(choice.seed, choice.episode);
-                crate::Error::Invalid(format!(
-                    "episode {} of suite `{}` (episode seed {seed}) cannot start: {e}",
-                    choice.episode, choice.suite.name
-                ))
-            })?;
+        let n = self.envs.len();
+        for (slot, _) in choices {
+            ensure!(*slot < n, "environment {slot} does not exist (there are {n})");
+        }
+        // Each episode's setup is pure: the maps are made in parallel, then started in order.
+        let base = &self.preset;
+        let setups: Vec<Result<(usize, Preset, EpisodeSetup)>> = choices
+            .par_iter()
+            .map(|(slot, choice)| {
+                let preset = suite_preset(&choice.suite, base);
+                let setup = choice.suite.setup(&preset, choice.seed, choice.episode).map_err(|e| {
+                    let seed = choice.suite.episode_seed(choice.seed, choice.episode);
+                    crate::Error::Invalid(format!(
+                        "episode {} of suite `{}` (episode seed {seed}) cannot start: {e}",
+                        choice.episode, choice.suite.name
+                    ))
+                })?;
+                Ok((*slot, preset, setup))
+            })
+            .collect();
+        for setup in setups {
+            let (slot, preset, setup) = setup?;
             // The expert on caves explores as the caves settings say (as in `cavenav eval`).
             if *self.world.resource::<Preset>() != preset {
                 self.world.insert_resource(preset);
             }
-            start_episode(&mut self.world, self.envs[*slot], setup);
-            self.started[*slot] = true;
-            self.states[*slot] = EnvState::default();
+            start_episode(&mut self.world, self.envs[slot], setup);
+            self.started[slot] = true;
+            self.states[slot] = EnvState::default();
         }
         Ok(())
     }
