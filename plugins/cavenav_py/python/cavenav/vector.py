@@ -113,9 +113,10 @@ class VectorCaveEnv(gym.vector.VectorEnv):
         suite = str(options.get("map", options.get("suite", self._suite)))
         self.max_steps = self._native.max_steps(suite)
         self._suite = suite
+        many = isinstance(seed, (list, tuple, np.ndarray))
         if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seed if isinstance(seed, int) else None)
-        if isinstance(seed, (list, tuple, np.ndarray)):
+            self._np_random, self._np_random_seed = seeding.np_random(None if many else int(seed))
+        if many:
             if len(seed) != n:
                 raise ValueError(f"give one seed per environment ({n}), not {len(seed)}")
             self._masters = np.array([int(s) for s in seed], dtype=np.uint64)
