@@ -53,7 +53,7 @@ enum Half {
 /// An episode to start in an environment: suite, master seed, index.
 #[derive(Clone, Debug)]
 pub struct EpisodeChoice {
-    /// The suite (see [`Envs::suite`]).
+    /// The suite (resolved once by [`Envs::suite`]).
     pub suite: Arc<Suite>,
     /// The master seed, as `cavenav eval --seed`.
     pub seed: u64,
@@ -78,7 +78,7 @@ pub struct EnvState {
     pub pose: [f32; 3],
     /// The expert's action in this state (0 forward, 1 left, 2 right).
     pub expert_action: u8,
-    /// The episode index and seed.
+    /// The episode index in its suite.
     pub episode: u64,
     /// The episode seed.
     pub episode_seed: u64,
