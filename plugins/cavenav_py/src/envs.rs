@@ -16,7 +16,11 @@ const RUNNING: u8 = 0;
 #[pyclass(module = "cavenav._cavenav")]
 pub struct Envs {
     inner: cavenav_runs::Envs,
+    features: Vec<cavenav_core::FeatureSpec>,
 }
+
+/// The sensor plugins a Python user can add by name.
+const PLUGINS: &[&str] = &["beacon"];
 
 /// Episodes to start: environment slots, the suite, master seeds and episode indices.
 fn choices(
@@ -50,6 +54,37 @@ fn outcome_code(state: &EnvState) -> u8 {
 }
 
 impl Envs {
+    /// Every plugin feature of every environment, into `obs` (`name: (N, *shape)` arrays, or
+    /// `(*shape)` with `single`, for the one environment of a `CaveEnv`).
+    fn plugin_arrays(&self, py: Python<'_>, obs: &Bound<'_, PyDict>, single: bool) -> PyResult<()> {
+        let n = self.inner.len();
+        for spec in &self.features {
+            let mut shape = if single { Vec::new() } else { vec![n] };
+            shape.extend(&spec.shape);
+            let slice_err = |e: numpy::AsSliceError| pyo3::exceptions::PyRuntimeError::new_err(e.to_string());
+            let array = match spec.dtype {
+                cavenav_core::Dtype::F32 => {
+                    let array = numpy::PyArrayDyn::<f32>::zeros(py, shape, false);
+                    let mut rw = array.readwrite();
+                    let out = rw.as_slice_mut().map_err(slice_err)?;
+                    self.inner.observe_feature(&spec.name, cavenav_runs::FeatureOut::F32(out)).map_err(to_py)?;
+                    drop(rw);
+                    array.into_any()
+                }
+                cavenav_core::Dtype::U8 => {
+                    let array = numpy::PyArrayDyn::<u8>::zeros(py, shape, false);
+                    let mut rw = array.readwrite();
+                    let out = rw.as_slice_mut().map_err(slice_err)?;
+                    self.inner.observe_feature(&spec.name, cavenav_runs::FeatureOut::U8(out)).map_err(to_py)?;
+                    drop(rw);
+                    array.into_any()
+                }
+            };
+            obs.set_item(&spec.name, array)?;
+        }
+        Ok(())
+    }
+
     /// The observation and state arrays: `(camera, lidar, reward, terminated, truncated,
     /// outcome, steps, pose, expert_action, episode, episode_seed)`.
     fn arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
@@ -75,6 +110,8 @@ impl Envs {
         let expert = PyArray1::from_vec(py, states.iter().map(|s| s.expert_action as i64).collect());
         let episode = PyArray1::from_vec(py, states.iter().map(|s| s.episode).collect());
         let seed = PyArray1::from_vec(py, states.iter().map(|s| s.episode_seed).collect());
+        let plugins = PyDict::new(py);
+        self.plugin_arrays(py, &plugins, false)?;
         PyTuple::new(
             py,
             [
@@ -89,6 +126,7 @@ impl Envs {
                 expert.into_any(),
                 episode.into_any(),
                 seed.into_any(),
+                plugins.into_any(),
             ],
         )
     }
@@ -113,6 +151,7 @@ impl Envs {
         let obs = PyDict::new(py);
         obs.set_item(intern!(py, "camera"), camera)?;
         obs.set_item(intern!(py, "lidar"), lidar)?;
+        self.plugin_arrays(py, &obs, true)?;
         let info = PyDict::new(py);
         info.set_item(intern!(py, "outcome"), cavenav_runs::envs::outcome_name(state.outcome))?;
         info.set_item(intern!(py, "steps"), state.steps)?;
@@ -130,7 +169,8 @@ impl Envs {
     /// by `sensors` (`cpu`, `gpu`, `auto`; None: the preset's), with the reward scheme
     /// `reward_goal`, `reward_crash`, `reward_step`.
     #[new]
-    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0))]
+    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0, plugins=Vec::new()))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         num_envs: u32,
@@ -139,7 +179,16 @@ impl Envs {
         reward_goal: f32,
         reward_crash: f32,
         reward_step: f32,
+        plugins: Vec<String>,
     ) -> PyResult<Self> {
+        for name in &plugins {
+            if !PLUGINS.contains(&name.as_str()) {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "no sensor plugin `{name}`: choose from {}",
+                    PLUGINS.join(", ")
+                )));
+            }
+        }
         let sensors = match sensors {
             None => None,
             Some("cpu") => Some(cavenav_core::SensorChoice::Cpu),
@@ -152,8 +201,16 @@ impl Envs {
             }
         };
         let rewards = Rewards { goal: reward_goal, crash: reward_crash, step: reward_step };
-        let inner = py.detach(|| cavenav_runs::Envs::new(num_envs, preset, sensors, rewards)).map_err(to_py)?;
-        Ok(Self { inner })
+        let extend = move |app: &mut bevy_app::App| {
+            if plugins.iter().any(|p| p == "beacon") {
+                app.add_plugins(cavenav_beacon::BeaconPlugin::default());
+            }
+        };
+        let inner = py
+            .detach(|| cavenav_runs::Envs::with_plugins(num_envs, preset, sensors, rewards, extend))
+            .map_err(to_py)?;
+        let features = inner.plugin_features();
+        Ok(Self { inner, features })
     }
 
     /// The number of environments.
@@ -166,6 +223,13 @@ impl Envs {
     fn camera_shape(&self) -> (usize, usize, usize) {
         let [h, w, c] = self.inner.camera_shape();
         (h, w, c)
+    }
+
+    /// The sensor plugins' observation features: `(name, shape, dtype)` with dtype `f32` or
+    /// `u8`.
+    #[getter]
+    fn plugin_features(&self) -> Vec<(String, Vec<usize>, &'static str)> {
+        self.features.iter().map(|f| (f.name.clone(), f.shape.clone(), f.dtype.name())).collect()
     }
 
     /// LiDAR rays.

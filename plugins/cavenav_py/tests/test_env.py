@@ -108,3 +108,16 @@ def test_bad_arguments_raise_with_the_clis_messages(tmp_path):
         env.step(np.array([0, 1]))
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"level": 3})
+
+
+def test_a_sensor_plugins_feature_is_observed_by_its_name():
+    env = cavenav.CaveEnv(plugins=["beacon"])
+    assert env.observation_space["beacon"].shape == (4,)
+    obs, _ = env.reset(seed=0)
+    assert obs["beacon"].shape == (4,) and obs["beacon"].dtype == np.float32
+    assert env.observation_space.contains(obs)
+    envs = cavenav.VectorCaveEnv(num_envs=2, plugins=["beacon"])
+    obs, _ = envs.reset(seed=0)
+    assert obs["beacon"].shape == (2, 4) and envs.observation_space.contains(obs)
+    with pytest.raises(ValueError, match="no sensor plugin `sonar`: choose from beacon"):
+        cavenav.CaveEnv(plugins=["sonar"])

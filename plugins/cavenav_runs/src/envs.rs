@@ -11,7 +11,8 @@
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use cavenav_core::{
-    Camera, Episode, EpisodeStatus, ExpertLabel, Lidar, Outcome, Pose, Preset, SensorChoice, SimTick, TickSystems,
+    Camera, Episode, EpisodeStatus, ExpertLabel, FeatureSpec, FeatureValue, Lidar, ObservationFeatures, Outcome, Pose,
+    Preset, SensorChoice, SimTick, TickSystems,
 };
 use cavenav_drivers::{ExpertLabelsPlugin, ExternalAction, ExternalDriverPlugin, EXTERNAL};
 use cavenav_judge::EpisodeLog;
@@ -100,6 +101,19 @@ impl Envs {
     /// `n` idle environments under `preset` (a built-in name or a TOML file), sensed by
     /// `sensors` (`None`: the preset's backend). Call [`Envs::reset`] before stepping them.
     pub fn new(n: u32, preset: &str, sensors: Option<SensorChoice>, rewards: Rewards) -> Result<Self> {
+        Self::with_plugins(n, preset, sensors, rewards, |_| {})
+    }
+
+    /// Like [`Envs::new`], letting `extend` add plugins (a sensor plugin, whose registered
+    /// observation features [`Envs::plugin_features`] then lists) before the environments are
+    /// spawned.
+    pub fn with_plugins(
+        n: u32,
+        preset: &str,
+        sensors: Option<SensorChoice>,
+        rewards: Rewards,
+        extend: impl FnOnce(&mut App),
+    ) -> Result<Self> {
         ensure!(n >= 1, "the number of environments must be at least 1");
         let preset = assets::load_preset(preset)?;
         let backend = sensors::resolve(sensors, &preset);
@@ -108,6 +122,8 @@ impl Envs {
         app.insert_resource(preset.clone());
         app.add_plugins((HeadlessPlugins, ExpertLabelsPlugin, ExternalDriverPlugin));
         sensors::add(&mut app, backend);
+        extend(&mut app);
+        ObservationFeatures::init(app.world_mut());
         app.insert_resource(Half::Sense);
         let acting = |half: Res<Half>| *half == Half::Act;
         let sensing = |half: Res<Half>| *half == Half::Sense;
@@ -356,6 +372,42 @@ impl Envs {
         Ok(())
     }
 
+    /// The observation features of sensor plugins (every registered feature but the built-in
+    /// `camera` and `lidar`), in registration order.
+    pub fn plugin_features(&self) -> Vec<FeatureSpec> {
+        let Some(features) = self.world.get_resource::<ObservationFeatures>() else { return Vec::new() };
+        features.specs().filter(|s| s.name != "camera" && s.name != "lidar").cloned().collect()
+    }
+
+    /// Copies plugin feature `name` of every environment (`n x elements`) into `out` (`f32`
+    /// features into `f32`, `u8` into `u8`); an agent without the reading (an idle
+    /// environment) gets zeros.
+    pub fn observe_feature(&self, name: &str, out: FeatureOut<'_>) -> Result<()> {
+        let features = self.world.get_resource::<ObservationFeatures>();
+        let Some((features, index)) = features.and_then(|f| Some((f, f.index_of(name)?))) else {
+            bail!("no observation feature `{name}` in these environments")
+        };
+        let size = features.get(name).map_or(0, |s| s.elements());
+        let n = self.agents.len();
+        let len = match &out {
+            FeatureOut::F32(o) => o.len(),
+            FeatureOut::U8(o) => o.len(),
+        };
+        ensure!(len == n * size, "feature `{name}`: a buffer of {len} values for {n} x {size}");
+        let mut out = out;
+        for (slot, agent) in self.agents.iter().enumerate() {
+            let value = features.extract(index, self.world.entity(*agent)).and_then(|v| v.ok());
+            let range = slot * size..(slot + 1) * size;
+            match (&mut out, value) {
+                (FeatureOut::F32(o), Some(FeatureValue::F32(v))) => o[range].copy_from_slice(v),
+                (FeatureOut::U8(o), Some(FeatureValue::U8(v))) => o[range].copy_from_slice(v),
+                (FeatureOut::F32(o), _) => o[range].fill(0.0),
+                (FeatureOut::U8(o), _) => o[range].fill(0),
+            }
+        }
+        Ok(())
+    }
+
     /// A picture of environment `slot`: its camera scaled to `size` pixels high beside the
     /// top-down view of its map at the same height (`size x width x 3`, row-major RGB).
     pub fn render(&self, slot: usize, size: u32) -> Result<image::RgbImage> {
@@ -376,6 +428,14 @@ impl Envs {
         image::imageops::replace(&mut out, &view, cam.width() as i64, 0);
         Ok(out)
     }
+}
+
+/// Where [`Envs::observe_feature`] writes, by the feature's element type.
+pub enum FeatureOut<'a> {
+    /// An `f32` feature.
+    F32(&'a mut [f32]),
+    /// A `u8` feature.
+    U8(&'a mut [u8]),
 }
 
 /// `goal`, `crash`, `timeout`, or `running` when there is no outcome.

@@ -20,7 +20,7 @@ pub mod train;
 
 pub use bench::{bench, BenchReport, BenchSpec};
 pub use collect::{collect, collect_with, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
-pub use envs::{EnvState, Envs, EpisodeChoice, Rewards};
+pub use envs::{EnvState, Envs, EpisodeChoice, FeatureOut, Rewards};
 pub use error::{Context, Error, Result};
 pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};
 pub use pipeline::{pipeline, Counts, PipelineReport, PipelineSpec};

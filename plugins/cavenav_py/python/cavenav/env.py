@@ -12,14 +12,19 @@ ACTIONS = ("forward", "left", "right")
 OUTCOMES = ("running", "goal", "crash", "timeout")
 
 
-def observation_space(camera_shape, rays):
-    """The observation space: ``camera`` (uint8 image) and ``lidar`` (ranges / max range)."""
-    return spaces.Dict(
-        {
-            "camera": spaces.Box(0, 255, camera_shape, np.uint8),
-            "lidar": spaces.Box(0.0, 1.0, (rays,), np.float32),
-        }
-    )
+def observation_space(native):
+    """The observation space: ``camera`` (uint8 image), ``lidar`` (ranges / max range), and
+    each sensor plugin's feature by its registered name (float32 unbounded, or uint8)."""
+    entries = {
+        "camera": spaces.Box(0, 255, native.camera_shape, np.uint8),
+        "lidar": spaces.Box(0.0, 1.0, (native.lidar_rays,), np.float32),
+    }
+    for name, shape, dtype in native.plugin_features:
+        if dtype == "u8":
+            entries[name] = spaces.Box(0, 255, tuple(shape), np.uint8)
+        else:
+            entries[name] = spaces.Box(-np.inf, np.inf, tuple(shape), np.float32)
+    return spaces.Dict(entries)
 
 
 def draw_master_seed(rng):
@@ -43,6 +48,8 @@ class CaveEnv(gym.Env):
         reward_goal, reward_crash: added on reaching the goal / touching a wall (+1 / -1).
         reward_step: added on every step (0; a negative value is a per-step cost).
         sensors: ``cpu``, ``gpu`` or ``auto`` (None: the preset's backend; same readings).
+        plugins: sensor plugins to add by name (``["beacon"]``: the example beacon, observed as
+            ``obs["beacon"]``).
         render_size: height in pixels of a rendered frame.
 
     ``terminated`` is true on the goal or a crash, ``truncated`` at the suite's step limit.
@@ -63,19 +70,24 @@ class CaveEnv(gym.Env):
         reward_step=0.0,
         sensors=None,
         render_size=256,
+        plugins=(),
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self._config = dict(
-            sensors=sensors, reward_goal=reward_goal, reward_crash=reward_crash, reward_step=reward_step
+            sensors=sensors,
+            reward_goal=reward_goal,
+            reward_crash=reward_crash,
+            reward_step=reward_step,
+            plugins=[str(p) for p in plugins],
         )
         self._preset = preset
         self._native = _cavenav.Envs(1, preset, **self._config)
         self._suite = suite
         self.max_steps = self._native.max_steps(suite)
-        self.observation_space = observation_space(self._native.camera_shape, self._native.lidar_rays)
+        self.observation_space = observation_space(self._native)
         self.action_space = spaces.Discrete(3)
         self._master = None
         self._episode = -1

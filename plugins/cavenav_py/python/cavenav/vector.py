@@ -48,6 +48,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
         reward_step=0.0,
         sensors=None,
         render_size=256,
+        plugins=(),
     ):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be at least 1, not {num_envs}")
@@ -63,10 +64,11 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             reward_goal=reward_goal,
             reward_crash=reward_crash,
             reward_step=reward_step,
+            plugins=[str(p) for p in plugins],
         )
         self._suite = str(suite)
         self.max_steps = self._native.max_steps(self._suite)
-        self.single_observation_space = observation_space(self._native.camera_shape, self._native.lidar_rays)
+        self.single_observation_space = observation_space(self._native)
         self.single_action_space = spaces.Discrete(3)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -78,7 +80,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
         self._all = np.ones(self.num_envs, dtype=bool)
 
     def _unpack(self, arrays):
-        camera, lidar, reward, terminated, truncated, outcome, steps, pose, expert, episode, seed = arrays
+        camera, lidar, reward, terminated, truncated, outcome, steps, pose, expert, episode, seed, plugins = arrays
         ended = outcome != 0
         info = {
             "outcome": _OUTCOMES[outcome],
@@ -94,7 +96,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             "episode_seed": seed,
             "_episode_seed": self._all,
         }
-        return {"camera": camera, "lidar": lidar}, reward, terminated, truncated, info
+        return {"camera": camera, "lidar": lidar, **plugins}, reward, terminated, truncated, info
 
     def reset(self, *, seed=None, options=None):
         options = dict(options or {})
