@@ -90,11 +90,11 @@ def test_reset_options_choose_the_suite_map_and_episode(tmp_path):
 
 
 def test_bad_arguments_raise_with_the_clis_messages(tmp_path):
-    with pytest.raises(ValueError, match="no suite `nowhere`: choose from test1"):
+    with pytest.raises(ValueError, match=r"^no suite `nowhere`: choose from test1, test2, test3, random, caves, approach or give"):
         cavenav.CaveEnv(suite="nowhere")
     bad = tmp_path / "bad.txt"
     bad.write_text("#####\n#S.?#\n#####\n")
-    with pytest.raises(ValueError, match="bad.txt"):
+    with pytest.raises(ValueError, match=r"bad.txt:2:4: unknown character '\?' \(a cell is one of '#' wall"):
         cavenav.CaveEnv(suite=str(bad))
     with pytest.raises(ValueError, match="no preset|preset"):
         cavenav.CaveEnv(preset="no-such-preset")
