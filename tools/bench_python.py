@@ -6,6 +6,9 @@ Usage: python3 tools/bench_python.py [--seconds S] [--counts 1,16,256,1024] [--s
 Measures, with random actions drawn up front: CaveEnv (one env, one Python call per step),
 VectorCaveEnv at each count (one call per step of all N), and `cavenav bench` (the library's
 bench, the same code as the CLI's, called in-process: the expert drives, sensors on the CPU).
+VectorCaveEnv is also timed driven by info["expert_action"], the episodes the bench runs:
+random actions crash within a few hundred steps, so far more episodes start (a map made, a
+physics world built) than when the expert drives.
 Every figure is agent-steps per second of wall time on this machine. Needs: the cavenav
 package (pip install ./plugins/cavenav_py).
 """
@@ -47,6 +50,18 @@ def time_vector(n, suite, seconds):
     return calls * n / (time.perf_counter() - start)
 
 
+def time_vector_expert(n, suite, seconds):
+    """VectorCaveEnv driven by info["expert_action"]: the episodes `cavenav bench` runs, so
+    the difference to it is the binding's own cost."""
+    envs = cavenav.VectorCaveEnv(num_envs=n, suite=suite)
+    _, info = envs.reset(seed=0)
+    calls, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _, _, _, _, info = envs.step(info["expert_action"])
+        calls += 1
+    return calls * n / (time.perf_counter() - start)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
@@ -70,11 +85,12 @@ def main():
     rust_one = best(lambda: rust(1))
     single = best(lambda: time_single(args.suite, args.seconds))
     print(f"CaveEnv (1 env, a Python call per step): {single:>10,.0f} steps/s; cavenav bench, 1 env: {rust_one:,.0f}")
-    print(f"{'N':>6} {'VectorCaveEnv':>15} {'cavenav bench':>15} {'ratio':>7}")
+    print(f"{'N':>6} {'cavenav bench':>14} {'VectorCaveEnv':>14} {'ratio':>6} {'(expert acts)':>14} {'ratio':>6}")
     for n in counts:
         r = best(lambda: rust(n))
         vec = best(lambda: time_vector(n, args.suite, args.seconds))
-        print(f"{n:>6} {vec:>15,.0f} {r:>15,.0f} {vec / r:>7.0%}")
+        expert = best(lambda: time_vector_expert(n, args.suite, args.seconds))
+        print(f"{n:>6} {r:>14,.0f} {vec:>14,.0f} {vec / r:>6.0%} {expert:>14,.0f} {expert / r:>6.0%}")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 //! The Gymnasium classes (`cavenav.CaveEnv`, `cavenav.VectorCaveEnv`) are built on it.
 
 use cavenav_runs::{EnvState, EpisodeChoice, Rewards};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -90,15 +90,9 @@ impl Envs {
     fn arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.len();
         let [h, w, c] = self.inner.camera_shape();
-        let camera = PyArray4::<u8>::zeros(py, [n, h, w, c], false);
-        let lidar = PyArray2::<f32>::zeros(py, [n, self.inner.lidar_rays()], false);
-        {
-            let mut cam = camera.readwrite();
-            let mut lid = lidar.readwrite();
-            let cam = cam.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-            let lid = lid.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-            self.inner.observe(cam, lid).map_err(to_py)?;
-        }
+        let (camera, lidar) = self.inner.observations();
+        let camera = PyArray1::from_vec(py, camera).reshape([n, h, w, c])?;
+        let lidar = PyArray1::from_vec(py, lidar).reshape([n, self.inner.lidar_rays()])?;
         let states = self.inner.states();
         let column = |f: &dyn Fn(&EnvState) -> f32| states.iter().map(f).collect::<Vec<_>>();
         let reward = PyArray1::from_vec(py, column(&|s| s.reward));
@@ -137,16 +131,9 @@ impl Envs {
     /// info)`, with native Python numbers and strings (the fast path of `CaveEnv`).
     fn single<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let [h, w, c] = self.inner.camera_shape();
-        let rays = self.inner.lidar_rays();
-        let camera = PyArray3::<u8>::zeros(py, [h, w, c], false);
-        let lidar = PyArray1::<f32>::zeros(py, [rays], false);
-        if self.inner.len() == 1 {
-            let mut cam = camera.readwrite();
-            let mut lid = lidar.readwrite();
-            let cam = cam.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-            let lid = lid.as_slice_mut().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-            self.inner.observe(cam, lid).map_err(to_py)?;
-        }
+        let (camera, lidar) = self.inner.observations();
+        let camera = PyArray1::from_vec(py, camera).reshape([h, w, c])?;
+        let lidar = PyArray1::from_vec(py, lidar);
         let state = self.inner.states()[0];
         let obs = PyDict::new(py);
         obs.set_item(intern!(py, "camera"), camera)?;

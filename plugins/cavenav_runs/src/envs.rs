@@ -408,6 +408,30 @@ impl Envs {
         Ok(())
     }
 
+    /// Every environment's camera image and LiDAR ranges as [`Envs::observe`] writes them, in
+    /// new vectors (filled by one copy each, without zeroing them first).
+    pub fn observations(&self) -> (Vec<u8>, Vec<f32>) {
+        let [h, w, c] = self.camera_shape();
+        let (frame, rays) = (h * w * c, self.lidar_rays());
+        let n = self.envs.len();
+        let (mut camera, mut lidar) = (Vec::with_capacity(n * frame), Vec::with_capacity(n * rays));
+        let max_range = self.preset.lidar.max_range;
+        for agent in &self.agents {
+            let agent = self.world.entity(*agent);
+            match agent.get::<Camera>() {
+                Some(cam) if cam.pixels.len() == frame => camera.extend_from_slice(&cam.pixels),
+                _ => camera.resize(camera.len() + frame, 0),
+            }
+            match agent.get::<Lidar>() {
+                Some(scan) if scan.ranges.len() == rays => {
+                    lidar.extend(scan.ranges.iter().map(|r| (r / max_range).clamp(0.0, 1.0)));
+                }
+                _ => lidar.resize(lidar.len() + rays, 1.0),
+            }
+        }
+        (camera, lidar)
+    }
+
     /// A picture of environment `slot`: its camera scaled to `size` pixels high beside the
     /// top-down view of its map at the same height (`size x width x 3`, row-major RGB).
     pub fn render(&self, slot: usize, size: u32) -> Result<image::RgbImage> {

@@ -1,0 +1,76 @@
+//! Times `Envs` (stepped from outside with the expert's labels) against `EvalRun` ticks with
+//! the expert driving, at the same environment count: the cost of stepping from outside.
+//!
+//! `cargo run --release -p cavenav_runs --example envs_timing -- 256`
+
+use cavenav_runs::suites::resolve_suite;
+use cavenav_runs::{EnvState, Envs, EpisodeChoice, EvalRun, Rewards, RunSpec};
+use std::time::Instant;
+
+fn main() -> cavenav_runs::Result<()> {
+    let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(256);
+    let ticks = 40;
+    let preset = cavenav_core::Preset::paper();
+    let suite = resolve_suite("random", &preset)?;
+    let spec = RunSpec {
+        preset: preset.clone(),
+        suite: suite.clone(),
+        seed: 0,
+        episodes: (0..n as u64).collect(),
+        envs: n as u32,
+        driver: "expert".into(),
+    };
+    let mut run = EvalRun::new(spec)?;
+    for _ in 0..4 {
+        run.tick()?;
+    }
+    let start = Instant::now();
+    for _ in 0..ticks {
+        run.tick()?;
+    }
+    let tick = start.elapsed().as_secs_f64() / ticks as f64;
+
+    let mut envs = Envs::new(n as u32, "paper", None, Rewards::default())?;
+    let suite = envs.suite("random")?;
+    let choices: Vec<_> =
+        (0..n).map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 0, episode: i as u64 })).collect();
+    envs.reset(&choices)?;
+    let mut camera = vec![0u8; n * 64 * 64 * 3];
+    let mut lidar = vec![0f32; n * 20];
+    let labels = |envs: &Envs| envs.states().iter().map(|s: &EnvState| s.expert_action as i64).collect::<Vec<_>>();
+    // Environments whose episode ended start their next one (next-step autoreset).
+    let mut next = n as u64;
+    let mut ended = |envs: &Envs| {
+        let slots: Vec<usize> = (0..n).filter(|&i| envs.states()[i].outcome.is_some()).collect();
+        slots
+            .into_iter()
+            .map(|i| {
+                next += 1;
+                (i, EpisodeChoice { suite: suite.clone(), seed: 0, episode: next })
+            })
+            .collect::<Vec<_>>()
+    };
+    for _ in 0..4 {
+        let resets = ended(&envs);
+        envs.step(&labels(&envs), &resets)?;
+    }
+    let (mut stepping, mut observing) = (0.0, 0.0);
+    for _ in 0..ticks {
+        let actions = labels(&envs);
+        let resets = ended(&envs);
+        let t = Instant::now();
+        envs.step(&actions, &resets)?;
+        stepping += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        envs.observe(&mut camera, &mut lidar)?;
+        observing += t.elapsed().as_secs_f64();
+    }
+    let (step, observe) = (stepping / ticks as f64, observing / ticks as f64);
+    println!(
+        "N {n}: EvalRun tick {:.2} ms; Envs step {:.2} ms + observe {:.2} ms",
+        tick * 1e3,
+        step * 1e3,
+        observe * 1e3
+    );
+    Ok(())
+}
