@@ -57,7 +57,7 @@ fn a_rendered_camera_frame_is_the_authors_image() {
     let (pose, map) = pose_and_map(STEP);
     let want = authors::image(&map, &pose);
     // The pose sees a wall and, somewhere, background: the image is not trivially uniform.
-    assert!(want.iter().any(|&v| v > 100) && want.iter().any(|&v| v == 0), "a degenerate view");
+    assert!(want.iter().any(|&v| v > 100) && want.contains(&0), "a degenerate view");
     assert_same(&rendered_camera(SensorChoice::Cpu), &want, "the CPU camera");
     // The GPU caster's frame (skipped loudly without an adapter, unless CAVENAV_REQUIRE_GPU=1).
     if cavenav_gpu::testing::gpu_or_skip("a_rendered_camera_frame_is_the_authors_image").is_some() {

@@ -29,11 +29,11 @@ itself lists episodes in the order they were written (= the order they ended); t
 checks that order against the replayed one. Finished-before-kill = the episodes whose end tick
 is at most that of the last of the `ended` first ones (or of the latest episode kept, if later).
 
-The recorder's documented guarantee (plugins/cavenav_recorder/src/recorder.rs): a kill loses
-the episodes still running and at most 3 that ended but were still queued or being written,
-never one behind a still-running episode. Each kill gets a verdict: `none lost`, `within the
-documented bound` (lost <= 3, all of them the last to end), or `FAIL`. Exit status 1 on any
-FAIL, on a dataset that does not open or append, or on a chunk that differs from the reference.
+The recorder's documented guarantee (plugins/cavenav_recorder/src/recorder.rs): the tick that
+ends an episode waits until the episode is staged (its chunk renamed into place and its index
+line appended), so a kill loses only the episodes still running, never one that ended. Each
+kill gets a verdict: `none lost` or `FAIL`. Exit status 1 on any FAIL, on a dataset that does
+not open or append, or on a chunk that differs from the reference.
 
 Usage: python3 tools/kill_collect.py [--bin PATH] [--out DIR] [--episodes N] [--kills K]
 """
@@ -54,6 +54,7 @@ import subprocess
 import sys
 import termios
 import time
+import tempfile
 import zlib
 from pathlib import Path
 
@@ -154,8 +155,8 @@ def integrity(root):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--bin", default="/work/bin/cavenav-work")
-    ap.add_argument("--out", default="/tmp/kill_collect")
+    ap.add_argument("--bin", default=str(Path(__file__).resolve().parent.parent / "target/release/cavenav"))
+    ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "cavenav-kill-collect"))
     ap.add_argument("--episodes", type=int, default=256,
                     help="episodes of the recording (default 256: about 30 s with 16 environments on 2 cores)")
     ap.add_argument("--envs", type=int, default=16)
@@ -282,12 +283,7 @@ def main():
             append = "ok" if not bad else "FAIL: " + "; ".join(bad)
             if bad:
                 problems.append("append " + append)
-        if behind or len(lost) > 3:
-            verdict = "FAIL"
-        elif lost:
-            verdict = "within the documented bound"
-        else:
-            verdict = "none lost"
+        verdict = "FAIL" if behind or lost else "none lost"
         if verdict == "FAIL" or problems:
             failures += 1
         row.update({"finished_before_kill": len(finished), "kept": len(kept), "lost": len(lost), "lost_episodes": lost,

@@ -49,6 +49,7 @@ import subprocess
 import sys
 import time
 import tomllib
+import tempfile
 import zlib
 from pathlib import Path
 
@@ -1535,8 +1536,8 @@ def spread(cases, n):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--bin", default="/work/bin/cavenav-work", help="the cavenav binary (default: %(default)s)")
-    ap.add_argument("--out", default="/tmp/sweep", help="folder for inputs, runs and results.json (default: %(default)s)")
+    ap.add_argument("--bin", default=str(Path(__file__).resolve().parent.parent / "target/release/cavenav"), help="the cavenav binary (default: %(default)s)")
+    ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "cavenav-sweep"), help="folder for inputs, runs and results.json (default: %(default)s)")
     ap.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated, of: {','.join(KINDS)}")
     ap.add_argument("--limit", type=int, default=None, help="at most N cases of each kind (evenly spread)")
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds before a run counts as a hang (default 60)")

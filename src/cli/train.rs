@@ -59,7 +59,7 @@ pub struct TrainArgs {
     pub lr_schedule: LrScheduleArg,
     /// Weight of each action class (forward,left,right) in the cross-entropy, e.g. `1,2,2` to
     /// count a missed turn twice (default: all 1, as the paper).
-    #[arg(long, value_name = "F,L,R", value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_name = "F,L,R", value_delimiter = ',', allow_hyphen_values = true)]
     pub class_weights: Vec<f32>,
     /// Seed of the initial weights, the validation split and the shuffles.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
