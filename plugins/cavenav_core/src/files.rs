@@ -36,6 +36,25 @@ pub fn read_capped_to_string(path: &Path, max_bytes: u64) -> std::io::Result<Str
         .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))
 }
 
+/// True when `file` (an open handle) is the file now at `path`: after a lock is taken on a
+/// handle, whether another process replaced the file at the path meanwhile. Compares device and
+/// inode on Unix; elsewhere only that a file is at the path.
+pub fn same_file(file: &std::fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = file;
+        path.exists()
+    }
+}
+
 fn too_large(len: u64, max_bytes: u64) -> std::io::Error {
     std::io::Error::new(
         std::io::ErrorKind::InvalidData,

@@ -20,7 +20,7 @@ mod settings;
 pub use components::*;
 pub use drivers::{set_driver, Driver, DriverAppExt, DriverEntry, Drivers, SensorReadback, UnknownDriver};
 pub use features::*;
-pub use files::{read_capped, read_capped_to_string};
+pub use files::{read_capped, read_capped_to_string, same_file};
 pub use map::{CaveMap, Cell, MapError};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};

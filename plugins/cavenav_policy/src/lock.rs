@@ -59,7 +59,7 @@ impl CheckpointLock {
             }
             // Between our open and our lock the holder may have removed the file: then the
             // lock is on a file nobody else will look at. Take the one at the path instead.
-            if !same_file(&file, &lock_path) {
+            if !cavenav_core::same_file(&file, &lock_path) {
                 continue;
             }
             file.set_len(0).and_then(|()| writeln!(file, "{}", std::process::id())).map_err(lock_io)?;
@@ -108,22 +108,6 @@ impl Drop for CheckpointLock {
         let _ = fs::remove_file(&self.lock_path);
         let _ = self.file.unlock();
     }
-}
-
-/// True when `file` is the file now at `path`.
-#[cfg(unix)]
-fn same_file(file: &File, path: &Path) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (file.metadata(), fs::metadata(path)) {
-        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
-        _ => false,
-    }
-}
-
-/// True when `file` is the file now at `path` (without inode numbers: when a file is there).
-#[cfg(not(unix))]
-fn same_file(_file: &File, path: &Path) -> bool {
-    path.exists()
 }
 
 #[cfg(test)]

@@ -305,27 +305,11 @@ fn lock_index(path: &Path) -> Result<File, DatasetError> {
             fs::TryLockError::WouldBlock => DatasetError::Locked { path: path.to_path_buf() },
             fs::TryLockError::Error(source) => DatasetError::Io { path: path.to_path_buf(), source },
         })?;
-        if same_file(&index, path) {
+        if cavenav_core::same_file(&index, path) {
             return Ok(index);
         }
     }
     Err(DatasetError::Io { path: path.to_path_buf(), source: std::io::Error::other("the index kept being replaced") })
-}
-
-/// True when `file` is the file now at `path`.
-#[cfg(unix)]
-fn same_file(file: &File, path: &Path) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (file.metadata(), fs::metadata(path)) {
-        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
-        _ => false,
-    }
-}
-
-/// True when a file is at `path` (no inode numbers to compare).
-#[cfg(not(unix))]
-fn same_file(_file: &File, path: &Path) -> bool {
-    path.exists()
 }
 
 fn too_large(len: u64, max: u64) -> std::io::Error {
