@@ -33,9 +33,9 @@ fn le_bytes<const N: usize, T: Copy>(values: &[T], to_le: impl Fn(T) -> [u8; N])
     bytes
 }
 
-/// Writes the chunk holding `frames`, as episode `record` of the dataset, to the new file
-/// `path` (streamed: the frames are not copied into one buffer first). Not synced.
-pub(crate) fn write(frames: &EpisodeFrames, record: &EpisodeRecord, path: &Path) -> Result<(), DatasetError> {
+/// The bytes of the chunk holding `frames`, as episode `record` of the dataset: what the
+/// writer checksums and writes, in one buffer so that the file is not read back for its sum.
+pub(crate) fn encode(frames: &EpisodeFrames, record: &EpisodeRecord) -> Result<Vec<u8>, DatasetError> {
     let t = frames.len();
     let episode = i64::try_from(record.episode_index)
         .map_err(|_| DatasetError::Invalid(format!("episode index {} exceeds i64", record.episode_index)))?;
@@ -69,10 +69,7 @@ pub(crate) fn write(frames: &EpisodeFrames, record: &EpisodeRecord, path: &Path)
     }
     let line = serde_json::to_string(record).expect("an episode record serialises to JSON");
     let metadata = HashMap::from([(METADATA_KEY.to_string(), line)]);
-    safetensors::serialize_to_file(views, Some(metadata), path).map_err(|e| match e {
-        safetensors::SafeTensorError::IoError(source) => DatasetError::Io { path: path.to_path_buf(), source },
-        other => view_error(other),
-    })
+    safetensors::serialize(views, Some(metadata)).map_err(view_error)
 }
 
 /// The largest a chunk of `length` frames can be: its tensors' bytes and a header of at most

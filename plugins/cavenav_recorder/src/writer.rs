@@ -228,16 +228,11 @@ impl DatasetWriter {
             chunk: chunk_name(episode_index),
             checksum: None,
         };
-        let mut sum = None;
+        let bytes = chunk::encode(frames, &record)?;
         let path = self.dir.join(&record.chunk);
-        write_renamed(&path, |temp| {
-            chunk::write(frames, &record, temp)?;
-            let bytes = fs::read(temp).map_err(DatasetError::io(temp))?;
-            sum = Some(checksum(&bytes));
-            Ok(())
-        })?;
+        write_renamed(&path, |temp| fs::write(temp, &bytes).map_err(DatasetError::io(temp)))?;
         self.unsynced.push(path);
-        record.checksum = sum;
+        record.checksum = Some(checksum(&bytes));
 
         let mut line = serde_json::to_string(&record).expect("an episode record serialises to JSON");
         line.push('\n');
