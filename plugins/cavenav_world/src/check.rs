@@ -4,7 +4,7 @@
 use cavenav_core::{CaveMap, Cell, Preset};
 use glam::{IVec2, UVec2, Vec2};
 
-use crate::goal::cell_distance2;
+use crate::goal::{cell_distance2, goal_candidates};
 use crate::{clearance_grid, touchable_cells, Location, MapFileProblem, WorldError};
 
 /// What [`check_map`] found about a map it accepted.
@@ -117,12 +117,7 @@ pub fn check_map(map: &CaveMap, preset: &Preset, path: &str) -> Result<MapCheck,
                 map.cells().iter().zip(&touchable).filter(|&(cell, touch)| *cell == Cell::Free && *touch).count();
             // `place_goal` never draws a cell the body touches at the start; there must be one
             // it does not.
-            let away = map.cells().iter().zip(&touchable).enumerate().any(|(i, (cell, touch))| {
-                *cell == Cell::Free
-                    && *touch
-                    && cell_distance2(start, (i % width) as u32, (i / width) as u32) > radius * radius
-            });
-            if !away {
+            if goal_candidates(map, &touchable, radius).is_empty() {
                 return Err(err(MapFileProblem::NoRoomForGoal { radius }));
             }
             GoalCheck::Drawn { candidates }

@@ -42,10 +42,26 @@ pub(crate) fn cell_distance2(p: Vec2, x: u32, y: u32) -> f32 {
 pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, WorldError> {
     map.clear_goal();
     let touchable = touchable_cells(map, radius)?;
+    let candidates = goal_candidates(map, &touchable, radius);
+    let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;
+    if count == 0 {
+        return Err(WorldError::NoReachableCell { radius });
+    }
+    let index = candidates[below(&mut episode_rng(seed, SeedStream::Goal), count) as usize];
+    let width = map.width();
+    let cell = UVec2::new(index as u32 % width, index as u32 / width);
+    map.set_goal(cell);
+    Ok(cell)
+}
+
+/// The cells (row-major indices) [`place_goal`] draws among: the free cells in `touchable`
+/// beyond `radius + 2` of the start, or, when there is none, those the body does not touch at
+/// the start.
+pub(crate) fn goal_candidates(map: &CaveMap, touchable: &[bool], radius: f32) -> Vec<usize> {
     let width = map.width();
     let start = map.start;
-    let reach2 = (radius + GOAL_MIN_GAP).powi(2);
-    let far = |i: &usize| cell_distance2(start, *i as u32 % width, *i as u32 / width) > reach2;
+    let beyond_distance =
+        |i: &usize, reach: f32| cell_distance2(start, *i as u32 % width, *i as u32 / width) > reach * reach;
     let free: Vec<usize> = map
         .cells()
         .iter()
@@ -53,18 +69,12 @@ pub fn place_goal(map: &mut CaveMap, seed: u64, radius: f32) -> Result<UVec2, Wo
         .filter(|&(i, &cell)| cell == Cell::Free && touchable[i])
         .map(|(i, _)| i)
         .collect();
-    let beyond: Vec<usize> = free.iter().copied().filter(far).collect();
-    // Without room beyond the gap, any cell the body does not touch at the start.
-    let untouched = |i: &usize| cell_distance2(start, *i as u32 % width, *i as u32 / width) > radius * radius;
-    let candidates = if beyond.is_empty() { free.into_iter().filter(untouched).collect() } else { beyond };
-    let count = u32::try_from(candidates.len()).map_err(|_| WorldError::NoReachableCell { radius })?;
-    if count == 0 {
-        return Err(WorldError::NoReachableCell { radius });
+    let beyond: Vec<usize> = free.iter().copied().filter(|i| beyond_distance(i, radius + GOAL_MIN_GAP)).collect();
+    if beyond.is_empty() {
+        free.into_iter().filter(|i| beyond_distance(i, radius)).collect()
+    } else {
+        beyond
     }
-    let index = candidates[below(&mut episode_rng(seed, SeedStream::Goal), count) as usize];
-    let cell = UVec2::new(index as u32 % width, index as u32 / width);
-    map.set_goal(cell);
-    Ok(cell)
 }
 
 #[cfg(test)]
