@@ -7,7 +7,7 @@ fn main() -> std::process::ExitCode {
     match cavenav::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", cavenav::cli::message(&err));
             std::process::ExitCode::FAILURE
         }
     }

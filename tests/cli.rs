@@ -297,3 +297,13 @@ mod flag_ranges {
         }
     }
 }
+
+#[test]
+fn a_cause_is_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.txt");
+    let out = dir.path().join("o.png");
+    let err = fails(&["map", "--from", missing.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(err.contains("missing.txt"), "{err}");
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+}

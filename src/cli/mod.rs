@@ -56,6 +56,21 @@ pub enum Command {
     Teleop(teleop::TeleopArgs),
 }
 
+/// The message of an error that stops the command: the error, then each cause in the chain
+/// that its message does not already give (library errors spell out their source, and anyhow's
+/// chain would repeat it).
+pub fn message(err: &anyhow::Error) -> String {
+    let mut text = err.to_string();
+    for cause in err.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     init_logging(cli.verbose);
