@@ -3,12 +3,14 @@
 
 Usage: python3 tools/bench_python.py [--seconds S] [--counts 1,16,256,1024] [--suite random]
 
-Measures, with random actions drawn up front: CaveEnv (one env, one Python call per step),
-VectorCaveEnv at each count (one call per step of all N), and `cavenav bench` (the library's
-bench, the same code as the CLI's, called in-process: the expert drives, sensors on the CPU).
-VectorCaveEnv is also timed driven by info["expert_action"], the episodes the bench runs:
+Measures, with random actions drawn up front: CaveEnv (one env, one Python call per step) and
+VectorCaveEnv at each count (one call per step of all N), each beside `cavenav bench --driver
+external` (the library's bench, the same code as the CLI's, called in-process: uniformly random
+actions handed in before each tick, sensors on the CPU). VectorCaveEnv is also timed driven by
+info["expert_action"], beside `cavenav bench --driver expert`, the episodes the expert drives:
 random actions crash within a few hundred steps, so far more episodes start (a map made, a
-physics world built) than when the expert drives.
+physics world built) than when the expert drives. The Python environments also label every
+state with the expert's action (for info), which the external bench does not.
 Every figure is agent-steps per second of wall time on this machine. Needs: the cavenav
 package (pip install ./plugins/cavenav_py).
 """
@@ -73,8 +75,8 @@ def main():
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; suite {args.suite}")
     rust_steps = max(20_000, int(20_000 * args.seconds))
 
-    def rust(n):
-        report = cavenav.bench(envs=[n], agent_steps=max(rust_steps, 40 * n), suite=args.suite)
+    def rust(n, driver="external"):
+        report = cavenav.bench(envs=[n], agent_steps=max(rust_steps, 40 * n), suite=args.suite, driver=driver)
         return report["runs"][0]["agent_steps_per_s"]
 
     def best(f):
@@ -84,13 +86,14 @@ def main():
     # with other work slows both alike.
     rust_one = best(lambda: rust(1))
     single = best(lambda: time_single(args.suite, args.seconds))
-    print(f"CaveEnv (1 env, a Python call per step): {single:>10,.0f} steps/s; cavenav bench, 1 env: {rust_one:,.0f}")
-    print(f"{'N':>6} {'cavenav bench':>14} {'VectorCaveEnv':>14} {'ratio':>6} {'(expert acts)':>14} {'ratio':>6}")
+    print(f"CaveEnv (1 env, a Python call per step): {single:>10,.0f} steps/s; bench --driver external, 1 env: {rust_one:,.0f}")
+    print(f"{'N':>6} {'bench external':>14} {'VectorCaveEnv':>14} {'ratio':>6} {'bench expert':>14} {'(expert acts)':>14} {'ratio':>6}")
     for n in counts:
         r = best(lambda: rust(n))
         vec = best(lambda: time_vector(n, args.suite, args.seconds))
+        r_expert = best(lambda: rust(n, "expert"))
         expert = best(lambda: time_vector_expert(n, args.suite, args.seconds))
-        print(f"{n:>6} {r:>14,.0f} {vec:>14,.0f} {vec / r:>6.0%} {expert:>14,.0f} {expert / r:>6.0%}")
+        print(f"{n:>6} {r:>14,.0f} {vec:>14,.0f} {vec / r:>6.0%} {r_expert:>14,.0f} {expert:>14,.0f} {expert / r_expert:>6.0%}")
 
 
 if __name__ == "__main__":

@@ -2,11 +2,11 @@
 
 use anyhow::Result;
 use cavenav_runs::report::write_atomic;
-use cavenav_runs::BenchSpec;
+use cavenav_runs::{BenchDriver, BenchSpec};
 use clap::Args;
 use std::path::PathBuf;
 
-use super::flags::{Bars, DriverArg, Setup};
+use super::flags::{Bars, Setup};
 
 /// Arguments of `cavenav bench`.
 #[derive(Args, Debug)]
@@ -21,14 +21,36 @@ pub struct BenchArgs {
     /// Suite the episodes come from.
     #[arg(long, default_value = "random")]
     pub suite: String,
-    /// Who drives.
+    /// Who drives: the expert, the oracle, or random actions handed in from outside before
+    /// each tick (as the Python environments do: the simulator's own cost).
     #[arg(long, value_enum, default_value = "expert")]
-    pub driver: DriverArg,
+    pub driver: BenchDriverArg,
     #[command(flatten)]
     pub setup: Setup,
     /// Write the figures as JSON here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
+}
+
+/// Who drives a bench.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum BenchDriverArg {
+    /// The scripted expert (sees only its own sensors).
+    Expert,
+    /// The planner that knows the map and the goal.
+    Oracle,
+    /// Uniformly random actions from a fixed seed, handed in before each tick.
+    External,
+}
+
+impl From<BenchDriverArg> for BenchDriver {
+    fn from(d: BenchDriverArg) -> Self {
+        match d {
+            BenchDriverArg::Expert => BenchDriver::Expert,
+            BenchDriverArg::Oracle => BenchDriver::Oracle,
+            BenchDriverArg::External => BenchDriver::External,
+        }
+    }
 }
 
 /// Runs `cavenav bench`.

@@ -65,6 +65,45 @@ pub struct Perception {
     pub goal_points: Vec<Vec2>,
     /// The goal, when some camera column shows it.
     pub goal: Option<GoalSighting>,
+    /// Tables and buffers kept between calls.
+    cache: Cache,
+}
+
+/// What [`Perception`] keeps between calls: the unit vectors of the fixed angles (the LiDAR's
+/// rays, the camera's columns, the expert's candidate directions), which cost a `sin_cos`
+/// each, and the exploring rule's buffers.
+#[derive(Clone, Debug, Default)]
+struct Cache {
+    lidar: Fan,
+    camera: Fan,
+    candidates: Fan,
+    raw: Vec<f32>,
+    reach: Vec<(f32, f32)>,
+}
+
+/// The unit vectors of `n` angles spread evenly by a setting: rebuilt when either changes.
+#[derive(Clone, Debug, Default)]
+struct Fan {
+    key: Option<(usize, u32)>,
+    units: Vec<Vec2>,
+}
+
+impl Fan {
+    /// `unit(angle(i))` for `i` in `0..n`; `angle` must depend only on `n`, `spread` and `i`.
+    fn units(&mut self, n: usize, spread: f32, angle: impl Fn(usize) -> f32) -> &[Vec2] {
+        if self.key != Some((n, spread.to_bits())) {
+            self.units.clear();
+            self.units.extend((0..n).map(|i| unit(angle(i))));
+            self.key = Some((n, spread.to_bits()));
+        }
+        &self.units
+    }
+}
+
+/// The expert's candidate directions `k * step` degrees for `k` in `-steps..=steps`, as unit
+/// vectors at index `k + steps`.
+fn candidates(fan: &mut Fan, steps: i32, step: f32) -> &[Vec2] {
+    fan.units((2 * steps.max(0) + 1) as usize, step, |i| (i as i32 - steps) as f32 * step)
 }
 
 /// A LiDAR hit this close to a red camera point is taken to be on the goal (the LiDAR cannot
@@ -85,10 +124,11 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
     out.goal = None;
     let l = &preset.lidar;
     let n = lidar.ranges.len();
-    for (i, &r) in lidar.ranges.iter().enumerate() {
+    let angle = |i: usize| if n > 1 { -l.fov_deg / 2.0 + i as f32 * l.fov_deg / (n - 1) as f32 } else { 0.0 };
+    let units = out.cache.lidar.units(n, l.fov_deg, angle);
+    for (&r, u) in lidar.ranges.iter().zip(units) {
         if r < l.max_range {
-            let a = if n > 1 { -l.fov_deg / 2.0 + i as f32 * l.fov_deg / (n - 1) as f32 } else { 0.0 };
-            out.obstacles.push(unit(a) * r);
+            out.obstacles.push(*u * r);
         }
     }
     let lidar_hits = out.obstacles.len();
@@ -99,17 +139,20 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
     }
     let row = camera.height / 2;
     let (mut sum_bearing, mut count, mut nearest) = (0.0f32, 0u32, f32::INFINITY);
-    for col in 0..camera.width {
+    let width = camera.width;
+    let angle =
+        |col: usize| if width > 1 { -c.fov_deg / 2.0 + col as f32 * c.fov_deg / (width - 1) as f32 } else { 0.0 };
+    let units = out.cache.camera.units(width as usize, c.fov_deg, angle);
+    for (col, u) in (0..width).zip(units) {
         let [r, g, _] = camera.pixel(col, row);
-        let a =
-            if camera.width > 1 { -c.fov_deg / 2.0 + col as f32 * c.fov_deg / (camera.width - 1) as f32 } else { 0.0 };
         let goal = r > g;
         let value = if goal { r } else { g };
         if value == 0 {
             continue; // nothing within range (or exactly at it): no obstacle seen
         }
+        let a = angle(col as usize);
         let d = c.max_range * (1.0 - value as f32 / 255.0);
-        let point = unit(a) * d;
+        let point = *u * d;
         out.obstacles.push(point);
         if goal {
             out.goal_points.push(point);
@@ -139,20 +182,33 @@ pub fn perceive(lidar: &Lidar, camera: &Camera, preset: &Preset, out: &mut Perce
 pub fn free_length(points: &[Vec2], dir: Vec2, radius: f32, horizon: f32) -> f32 {
     let r2 = radius * radius;
     let reach = horizon + radius;
-    // Branch-free over the points (the hot loop of the expert): a point counts when it lies
-    // ahead, within the horizon, and less than `radius` beside the path; moving away from a
-    // point never brings the body closer to it. The order-free `min` keeps the result exact.
-    points.iter().fold(horizon, |free, p| {
+    // A point counts when it lies ahead, within the horizon, and less than `radius` beside the
+    // path (moving away from a point never brings the body closer to it); one that does not
+    // counts as the horizon. Every value is finite, so `min` is exact in any order: the points
+    // go in lanes, branch-free, which the compiler turns into vector instructions (the hot loop
+    // of the expert).
+    let touch = |p: &Vec2| {
         let along = p.dot(dir);
         let side = p.perp_dot(dir);
         let gap = r2 - side * side;
         let touch = (along - gap.max(0.0).sqrt()).max(0.0);
         if along > 0.0 && along <= reach && gap > 0.0 {
-            free.min(touch)
+            touch
         } else {
-            free
+            horizon
         }
-    })
+    };
+    let min = |a: f32, b: f32| if b < a { b } else { a };
+    const LANES: usize = 8;
+    let mut lanes = [horizon; LANES];
+    let chunks = points.chunks_exact(LANES);
+    let rest = chunks.remainder().iter().fold(horizon, |free, p| min(free, touch(p)));
+    for chunk in chunks {
+        for (lane, p) in lanes.iter_mut().zip(chunk) {
+            *lane = min(*lane, touch(p));
+        }
+    }
+    lanes.into_iter().fold(rest, min)
 }
 
 /// The expert's action for one observation, given the action it applied last tick (its own
@@ -289,9 +345,11 @@ fn propose(lidar: &Lidar, camera: &Camera, preset: &Preset, scratch: &mut Percep
         // closes directions beside the heading from one tick to the next).
         let off_goal = |b: f32| (b - goal.bearing_deg).abs() + if b == 0.0 { 0.0 } else { settings.around_keep_deg };
         let need = (goal.distance - padded).clamp(0.2, 2.0);
+        let units = candidates(&mut scratch.cache.candidates, steps, settings.candidate_step_deg);
         let nearest = (-steps..=steps)
-            .map(|k| k as f32 * settings.candidate_step_deg)
-            .filter(|b| free_length(&scratch.obstacles, unit(*b), padded + 0.2, need) >= need)
+            .zip(units)
+            .filter(|(_, u)| free_length(&scratch.obstacles, **u, padded + 0.2, need) >= need)
+            .map(|(k, _)| k as f32 * settings.candidate_step_deg)
             .min_by(|a, b| off_goal(*a).total_cmp(&off_goal(*b)));
         if let Some(bearing) = nearest {
             return steer(bearing);
@@ -312,6 +370,16 @@ fn side_sign(side: WallSide) -> f32 {
     }
 }
 
+/// `k` steps toward the followed side (`sign` from [`side_sign`]) as a signed step count:
+/// `sign * k` (bearing `sign * k * step` is candidate `sign * k` of [`candidates`]).
+fn side_steps(sign: f32, k: i32) -> i32 {
+    if sign < 0.0 {
+        -k
+    } else {
+        k
+    }
+}
+
 /// The turn away from the followed wall.
 fn turn_away(side: WallSide) -> Action {
     match side {
@@ -322,26 +390,31 @@ fn turn_away(side: WallSide) -> Action {
 
 /// Heads for the farthest open space, preferring branches on the followed side (see the module
 /// doc, rule 3).
-fn explore_farthest(scratch: &Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
+fn explore_farthest(scratch: &mut Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.explore_margin;
     let sign = side_sign(settings.side);
-    // How far the inflated body could go along each candidate, from the followed side over.
+    let Cache { candidates: fan, raw, reach, .. } = &mut scratch.cache;
+    let units = candidates(fan, steps, settings.candidate_step_deg);
+    // How far the inflated body could go along each candidate, from the followed side over:
+    // candidate `i` is bearing `sign * (steps - i)` steps.
     let bearing_of = |i: usize| sign * (steps - i as i32) as f32 * settings.candidate_step_deg;
-    let raw: Vec<f32> = (0..=2 * steps as usize)
-        .map(|i| free_length(&scratch.obstacles, unit(bearing_of(i)), inflated, settings.open_length))
-        .collect();
+    let unit_of = |i: usize| units[(steps + side_steps(sign, steps - i as i32)) as usize];
+    raw.clear();
+    raw.extend(
+        (0..=2 * steps as usize).map(|i| free_length(&scratch.obstacles, unit_of(i), inflated, settings.open_length)),
+    );
     // Eroded: a direction reaches only as far as its neighbours do. The scan is sampled (the
     // LiDAR's rays are 9.5 degrees apart), and the body can slip between two samples of one
     // wall along a single candidate; such a sliver flickers in and out from tick to tick.
     let e = settings.open_erosion as usize;
-    let reach: Vec<(f32, f32)> = (0..raw.len())
-        .map(|i| {
-            let near = &raw[i.saturating_sub(e)..=(i + e).min(raw.len() - 1)];
-            (bearing_of(i), near.iter().copied().fold(f32::INFINITY, f32::min))
-        })
-        .collect();
+    reach.clear();
+    reach.extend((0..raw.len()).map(|i| {
+        let near = &raw[i.saturating_sub(e)..=(i + e).min(raw.len() - 1)];
+        (bearing_of(i), near.iter().copied().fold(f32::INFINITY, f32::min))
+    }));
+    let reach = &reach[..];
     let best = reach.iter().map(|r| r.1).fold(0.0f32, f32::max);
     if best < settings.dead_end_length {
         // Boxed in (a dead end or a tight spot): turn away from the followed wall, in place.
@@ -402,7 +475,7 @@ fn openings(reach: &[(f32, f32)], threshold: f32) -> impl Iterator<Item = (usize
 /// further with `wall_inset_deg`, wraps around corners toward that side, turns away from walls
 /// ahead, and goes straight to find a wall when none is near. Complete on caves without loops
 /// around islands.
-fn explore_wall(scratch: &Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
+fn explore_wall(scratch: &mut Perception, preset: &Preset, steps: i32, steer: impl Fn(f32) -> Action) -> Action {
     let settings = &preset.expert;
     let radius = preset.agent.radius;
     let inflated = radius + settings.wall_margin;
@@ -417,9 +490,11 @@ fn explore_wall(scratch: &Perception, preset: &Preset, steps: i32, steer: impl F
     // The direction nearest the followed side along which the body, kept `wall_margin` off the
     // walls, can go `wall_lookahead` cells; then `wall_inset_deg` further inside, within that
     // direction's run of open ones, so a copy that drifts a little toward the wall still clears it.
+    let units = candidates(&mut scratch.cache.candidates, steps, settings.candidate_step_deg);
     let open = |k: i32| {
-        let b = sign * k as f32 * settings.candidate_step_deg;
-        free_length(&scratch.obstacles, unit(b), inflated, look) >= look
+        // Bearing `sign * k * step`.
+        let u = units[(steps + side_steps(sign, k)) as usize];
+        free_length(&scratch.obstacles, u, inflated, look) >= look
     };
     let bearing = (-steps..=steps).rev().find(|&k| open(k)).map(|edge| {
         let inset = (settings.wall_inset_deg / settings.candidate_step_deg).round() as i32;
@@ -544,13 +619,13 @@ mod tests {
     /// What the expert does while exploring among `points` (no goal in view), by the preset's
     /// `expert.explore` rule.
     fn explore(points: Vec<Vec2>, preset: &Preset) -> Action {
-        let p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
+        let mut p = Perception { obstacles: points.clone(), walls: points, ..Default::default() };
         let steps = (preset.expert.candidate_span_deg / preset.expert.candidate_step_deg).round() as i32;
         let half_step = preset.agent.turn_step_deg / 2.0;
         let steer = |b| steer_toward(b, half_step);
         match preset.expert.explore {
-            Explore::Farthest => explore_farthest(&p, preset, steps, steer),
-            Explore::WallFollow => explore_wall(&p, preset, steps, steer),
+            Explore::Farthest => explore_farthest(&mut p, preset, steps, steer),
+            Explore::WallFollow => explore_wall(&mut p, preset, steps, steer),
         }
     }
 
@@ -652,7 +727,7 @@ mod tests {
         // With the goal's face 1.5 ahead, the wall beside the way to it is tested with the bare
         // body: the goal often stands against a wall.
         let goal: Vec<Vec2> = (-2..=2).map(|i| Vec2::new(1.5, i as f32 * 0.1)).collect();
-        let p = Perception { obstacles: side.clone(), walls: side, goal_points: goal, goal: None };
+        let p = Perception { obstacles: side.clone(), walls: side, goal_points: goal, ..Default::default() };
         assert_eq!(guard_forward(Action::Forward, &p, &preset, REFLEX_WIDTH_SLACK), Action::Forward);
     }
 
@@ -665,11 +740,11 @@ mod tests {
         let walls: Vec<Vec2> =
             (5..=10).flat_map(|i| [Vec2::new(0.95, i as f32 * 0.1), Vec2::new(0.95, -i as f32 * 0.1)]).collect();
         let obstacles = goal.iter().chain(&walls).copied().collect();
-        let p = Perception { obstacles, walls: walls.clone(), goal_points: goal, goal: None };
+        let p = Perception { obstacles, walls: walls.clone(), goal_points: goal, ..Default::default() };
         assert_eq!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
         // With the goal further than the walls, the same step is refused.
         let goal: Vec<Vec2> = (-4..=4).map(|i| Vec2::new(1.3, i as f32 * 0.1)).collect();
-        let p = Perception { obstacles: walls.clone(), walls, goal_points: goal, goal: None };
+        let p = Perception { obstacles: walls.clone(), walls, goal_points: goal, ..Default::default() };
         assert_ne!(guard_forward(Action::Forward, &p, &preset, 0.0), Action::Forward);
     }
 

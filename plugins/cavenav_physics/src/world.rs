@@ -7,42 +7,32 @@
 //! and the goal cell are fixed cuboids without a body (see [`crate::colliders`]). The ball only
 //! senses: a kinematic body is never pushed back, and the judge ends the episode on a crash.
 //!
-//! [`PhysicsWorld::step`] moves the body to the commanded pose with `RigidBody::set_position`,
-//! runs `PhysicsPipeline::step` (through rapier's `PhysicsWorld::step`), then reads the narrow
-//! phase's intersection pairs of the agent's ball.
+//! One kinematic body against static geometry needs no simulation step, only a scene query, as
+//! rapier's guides recommend for character controllers. [`PhysicsWorld::build`] runs one
+//! pipeline step, which puts every collider's bounding box in the broad phase's tree; the
+//! geometry never moves again, so the tree stays right. [`PhysicsWorld::step`] places the body
+//! at the commanded pose with `RigidBody::set_position` and asks the tree for the static
+//! colliders whose boxes meet the ball's at that pose; each is tested against the ball with the
+//! narrow phase's own dispatcher, collider first and ball second, the order and arithmetic of the
+//! narrow phase's sensor pairs. So a step reports the contacts of the pose just commanded, as the
+//! authors check contact right after the action, and the same contacts that a pipeline step
+//! would (a test drives 24,000 poses through both, touching walls, inside them, beside the goal,
+//! on the step lattice and off it).
 //!
-//! `set_position`, not `set_next_kinematic_position`: rapier detects collisions at the start of
-//! a step, from the bodies' current positions, and moves kinematic bodies to their next position
-//! only at the end. With `set_next_kinematic_position` a step reports the contacts of the pose
-//! *before* the move, one tick late, and the judge would see a crash only after the body had
-//! gone one step further into the wall (a test below pins this rapier behaviour down).
-//! `set_position` is applied as a user change before collision detection, so a step reports the
-//! contacts of the pose just commanded, as the authors check contact right after the action.
+//! # Cost
 //!
-//! # Cost: a zero-length step
-//!
-//! The step's length is zero ([`IntegrationParameters::dt`] = 0). Rapier documents what such a
-//! step does: it applies the user changes and updates the collision detection (broad phase,
-//! narrow phase), and skips the dynamics (islands, solver, integration, CCD). Those have nothing
-//! to do here: the one body is kinematic and placed by hand, there is no dynamic body to push.
-//! Measured on the development machine (2 cores, shared with other builds), the median step on
-//! an 80 x 60 winding map costs 0.3-0.9 us this way (typically 0.55 us), against 1.6-2.7 us
-//! with a 1/20 s step, where the solver's per-step reset of its (empty) joint buffers alone
-//! takes a sixth of the time. Gravity is zero,
-//! CCD and rapier's counters are off, and the ball raises no collision events: the narrow phase
-//! keeps its intersection pairs up to date without them, and they would only feed an event
-//! handler (none is needed) at the cost of an allocation per change. This code allocates nothing
-//! per step; rapier's broad phase allocates one short-lived candidate list per step (its own
-//! `TODO(perf)`), about one allocation per step in all. The crate's `step_timing` example
+//! A step is a descent of a tree of about 17 boxes and an exact test of the one or two it finds:
+//! no broad-phase update, no narrow-phase graph, no islands, and no allocation. A pipeline step,
+//! even of zero length (dt = 0), costs several times as much (on the development machine it
+//! was a fifth of the whole tick with the expert driving). The crate's `step_timing` example
 //! measures the cost.
-//!
-//! [`IntegrationParameters::dt`]: rapier2d::dynamics::IntegrationParameters::dt
 
 use cavenav_core::{CaveMap, Contacts, Pose};
 use rapier2d::dynamics::{RigidBodyBuilder, RigidBodyHandle};
 use rapier2d::geometry::{ActiveCollisionTypes, ColliderBuilder, ColliderHandle};
 use rapier2d::math::Vector;
 use rapier2d::pipeline::PhysicsWorld as RapierWorld;
+use rapier2d::pipeline::QueryFilter;
 
 use crate::colliders::{insert_map_colliders, ColliderTag, MapColliders};
 use crate::convert::{pose_from_rapier, pose_to_rapier};
@@ -105,6 +95,8 @@ pub struct PhysicsWorld {
     map_colliders: MapColliders,
     /// The heading last commanded, kept exact (rapier's rotation cannot hold degrees exactly).
     heading_deg: f32,
+    /// What the last step found.
+    last_contacts: Contacts,
     /// This tick's step of the agent, between `step_physics` and `write_back_poses`.
     pub(crate) tick: Option<AgentStep>,
 }
@@ -124,7 +116,7 @@ impl PhysicsWorld {
         rapier.gravity = Vector::ZERO;
         rapier.physics_pipeline.counters.disable();
         let params = &mut rapier.integration_parameters;
-        // A zero-length step: user changes and collision detection only (see the module doc).
+        // The one step at build time is zero-length: it only fills the broad phase.
         params.dt = 0.0;
         params.max_ccd_substeps = 0;
 
@@ -135,24 +127,77 @@ impl PhysicsWorld {
             .active_collision_types(ActiveCollisionTypes::KINEMATIC_FIXED)
             .build();
         let (agent_body, agent_collider) = rapier.insert(body, ball);
-        Ok(Self { rapier, agent_body, agent_collider, map_colliders, heading_deg: start.heading_deg, tick: None })
+        // One pipeline step puts every collider in the broad phase's tree, which the steps query.
+        rapier.step();
+        Ok(Self {
+            rapier,
+            agent_body,
+            agent_collider,
+            map_colliders,
+            heading_deg: start.heading_deg,
+            last_contacts: Contacts::default(),
+            tick: None,
+        })
     }
 
-    /// Moves the agent's body to `next`, steps the rapier pipeline, and reports what the body
-    /// overlaps at `next`: `wall` for any wall rectangle or boundary slab, `goal` for the goal
-    /// cell (both can be true; the judge gives the goal priority). Touching counts as overlap.
+    /// Moves the agent's body to `next` and reports what the body overlaps there: `wall` for
+    /// any wall rectangle or boundary slab, `goal` for the goal cell (both can be true; the judge
+    /// gives the goal priority). Touching counts as overlap.
+    ///
+    /// A scene query, not a pipeline step (see the module doc): the static colliders whose
+    /// bounding boxes in the broad phase's tree (built once, with the world) meet the ball's
+    /// are tested against the ball at `next`, each collider first, as the narrow phase tests a
+    /// sensor pair.
     pub fn step(&mut self, next: Pose) -> Result<Contacts, PhysicsError> {
         check_finite(&next)?;
+        self.heading_deg = next.heading_deg;
+        let at = pose_to_rapier(&next);
+        let RapierWorld { bodies, colliders, broad_phase, narrow_phase, .. } = &mut self.rapier;
+        if let Some(body) = bodies.get_mut(self.agent_body) {
+            body.set_position(at, true);
+        }
+        let mut contacts = Contacts::default();
+        let Some(ball) = colliders.get(self.agent_collider).map(|c| c.shared_shape().clone()) else {
+            return Ok(contacts);
+        };
+        let dispatcher = narrow_phase.query_dispatcher();
+        let filter = QueryFilter::new().exclude_collider(self.agent_collider);
+        let query = broad_phase.as_query_pipeline(dispatcher, bodies, colliders, filter);
+        for (_, other) in query.intersect_aabb_conservative(ball.compute_aabb(&at)) {
+            let pos12 = other.position().inv_mul(&at);
+            if !dispatcher.intersection_test(&pos12, other.shape(), &*ball).is_ok_and(|hit| hit.intersecting) {
+                continue;
+            }
+            match ColliderTag::from_user_data(other.user_data) {
+                Some(ColliderTag::Wall) => contacts.wall = true,
+                Some(ColliderTag::Goal) => contacts.goal = true,
+                None => {}
+            }
+        }
+        self.last_contacts = contacts;
+        Ok(contacts)
+    }
+
+    /// The step as rapier's pipeline takes it (move the body, `PhysicsPipeline::step`, read
+    /// the narrow phase's pairs): what [`PhysicsWorld::step`] must agree with.
+    #[cfg(test)]
+    fn step_with_pipeline(&mut self, next: Pose) -> Contacts {
         self.heading_deg = next.heading_deg;
         if let Some(body) = self.rapier.bodies.get_mut(self.agent_body) {
             body.set_position(pose_to_rapier(&next), true);
         }
         self.rapier.step();
-        Ok(self.contacts())
+        self.pipeline_contacts()
     }
 
     /// What the agent's body overlapped in the last step (nothing before the first step).
     pub fn contacts(&self) -> Contacts {
+        self.last_contacts
+    }
+
+    /// The narrow phase's intersection pairs of the agent's ball, as of its last pipeline step.
+    #[cfg(test)]
+    fn pipeline_contacts(&self) -> Contacts {
         let mut contacts = Contacts::default();
         for (a, b, intersecting) in self.rapier.narrow_phase.intersection_pairs_with(self.agent_collider) {
             if !intersecting {
@@ -331,20 +376,46 @@ mod tests {
         assert_eq!(world.rapier().colliders.len(), world.wall_collider_count() + 1, "walls + the agent's ball");
     }
 
-    /// Why [`PhysicsWorld::step`] uses `set_position`: with `set_next_kinematic_position`, rapier
-    /// reports the contacts of the pose before the move. If this test starts failing, rapier has
-    /// changed and the choice can be revisited.
+    /// The scene query finds what rapier's pipeline step finds, pose for pose: wherever the
+    /// body goes on a winding map (touching walls, in them, beside the goal, at the edge, on the
+    /// 0.1-cell and 5-degree lattice and off it), the same contacts and the same pose.
     #[test]
-    fn next_kinematic_position_would_report_one_tick_late() {
-        let map = wall_column_map();
-        let mut world = PhysicsWorld::build(&map, &pose(10.0, 5.5, 0.0), 1.0).unwrap();
-        world.rapier.integration_parameters.dt = 1.0 / 20.0;
-        let into_wall = pose(19.5, 5.5, 0.0);
-        world.rapier.bodies[world.agent_body].set_next_kinematic_position(pose_to_rapier(&into_wall));
-        world.rapier.step();
-        assert_eq!(world.rapier.bodies[world.agent_body].translation(), Vector::new(19.5, 5.5), "moved");
-        assert!(!world.contacts().wall, "but the contacts are still those of x = 10");
-        world.rapier.step();
-        assert!(world.contacts().wall, "one step later");
+    fn the_query_agrees_with_the_pipeline_step() {
+        use rand::{Rng, SeedableRng};
+        let preset = cavenav_core::Preset::paper();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut touching, mut clear) = (0, 0);
+        for seed in 0..6 {
+            let mut map = cavenav_world::generate_winding(&preset, seed).unwrap().map;
+            let goal = glam::UVec2::new(map.start.x as u32 + 3, map.start.y as u32);
+            map.set_goal(goal);
+            let start = Pose { position: map.start, heading_deg: map.start_heading_deg };
+            let mut query = PhysicsWorld::build(&map, &start, 1.0).unwrap();
+            let mut pipeline = PhysicsWorld::build(&map, &start, 1.0).unwrap();
+            for i in 0..4000 {
+                let (w, h) = (map.width() as f32, map.height() as f32);
+                let mut p = Vec2::new(rng.random_range(-1.0..w + 1.0), rng.random_range(-1.0..h + 1.0));
+                if i % 2 == 0 {
+                    // On the lattice of a step: tenths of a cell, and exactly a radius off a cell edge.
+                    p = (p * 10.0).round() / 10.0;
+                }
+                if i % 5 == 0 {
+                    p.x = p.x.floor() + if i % 3 == 0 { 0.0 } else { 1.0 };
+                }
+                let heading =
+                    if i % 3 == 0 { rng.random_range(-180.0..180.0) } else { 5.0 * rng.random_range(-36..36) as f32 };
+                let next = Pose { position: p, heading_deg: heading };
+                let want = pipeline.step_with_pipeline(next);
+                let got = query.step(next).unwrap();
+                assert_eq!(got, want, "map {seed}, pose {next:?}");
+                assert_eq!(query.agent_pose(), pipeline.agent_pose(), "map {seed}, pose {next:?}");
+                if got.wall || got.goal {
+                    touching += 1
+                } else {
+                    clear += 1
+                }
+            }
+        }
+        assert!(touching > 2000 && clear > 2000, "{touching} touching, {clear} clear");
     }
 }

@@ -18,7 +18,7 @@ pub mod sim;
 pub mod suites;
 pub mod train;
 
-pub use bench::{bench, BenchReport, BenchSpec};
+pub use bench::{bench, BenchDriver, BenchReport, BenchSpec};
 pub use collect::{collect, collect_with, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
 pub use envs::{EnvState, Envs, EpisodeChoice, FeatureOut, Rewards};
 pub use error::{Context, Error, Result};

@@ -140,9 +140,24 @@ fn last_step(guess: f64, max: f32, reaches: impl Fn(f32) -> bool) -> f32 {
 }
 
 /// How many of the falling `steps` are at or beyond `d`: the value at `d`.
-#[inline]
+#[cfg(test)]
 fn steps_reached(steps: &[f32], d: f32) -> u32 {
     steps.partition_point(|&s| d <= s) as u32
+}
+
+/// [`steps_reached`], walked from `guess`: a step or two when the guess is close (rendering
+/// guesses from the formula the steps were built from, in `f32`). Any guess gives the same
+/// count: the steps at or beyond `d` are a prefix.
+#[inline]
+fn steps_reached_near(steps: &[f32], d: f32, guess: u32) -> u32 {
+    let mut n = (guess as usize).min(steps.len());
+    while n < steps.len() && d <= steps[n] {
+        n += 1;
+    }
+    while n > 0 && !(d <= steps[n - 1]) {
+        n -= 1;
+    }
+    n as u32
 }
 
 /// Columns rendered together: their slices are gathered into small stack tables, then the image
@@ -287,10 +302,15 @@ impl CameraRenderer {
     fn column_slice(&self, map: &CaveMap, origin: Vec2, dir: Vec2, column: usize) -> (u32, [u8; 3]) {
         let ray = cast_ray_dir(map, origin, dir, self.settings.max_range);
         let Some(hit) = ray.hit else { return (self.miss_halves[column], [0; 3]) };
-        let full = full_half_height(self.settings.height) as usize;
-        let half = steps_reached(&self.half_steps[column * full..(column + 1) * full], ray.distance);
+        let s = &self.settings;
+        let full = full_half_height(s.height) as usize;
+        let d = ray.distance;
+        // The guesses: the slice's half height and shade in `f32` (saturating casts).
+        let half_guess = (0.5 * s.wall_scale / (self.columns[column].x * d) + 0.5) as u32;
+        let half = steps_reached_near(&self.half_steps[column * full..(column + 1) * full], d, half_guess);
+        let shade_guess = (255.0 - 255.0 * d / s.max_range) as u32;
         // At most 255 steps.
-        let v = steps_reached(&self.shade_steps, ray.distance) as u8;
+        let v = steps_reached_near(&self.shade_steps, d, shade_guess) as u8;
         let rgb = if hit.kind == Cell::Goal { [v, 0, 0] } else { [v, v, v] };
         (half, rgb)
     }
@@ -390,6 +410,20 @@ mod tests {
         assert_eq!(background_value(0, 1, 100.0, 28), 100);
         assert_eq!(decimal(12.4), 12.4);
         assert_eq!(decimal(86.8), 86.8);
+    }
+
+    #[test]
+    fn any_guess_walks_to_the_same_count() {
+        let r = CameraRenderer::new(&paper()).unwrap();
+        let steps = r.shade_steps();
+        let ds = [0.0, 1e-9, 0.5, 3.3, 6.2, 12.3, 12.4, 13.0, f32::INFINITY, f32::NAN];
+        let near_steps = steps.iter().flat_map(|&s| [s.next_down(), s, s.next_up()]);
+        for d in ds.into_iter().chain(near_steps) {
+            let want = steps_reached(steps, d);
+            for guess in [0, 1, want.saturating_sub(1), want, want + 1, 254, 255, 256, u32::MAX] {
+                assert_eq!(steps_reached_near(steps, d, guess), want, "d {d}, guess {guess}");
+            }
+        }
     }
 
     #[test]
