@@ -268,6 +268,9 @@ impl CameraRenderer {
         let computed_rows = if mirrored { s.height as usize / 2 } else { s.height as usize };
         let mut limit = [0u16; COLUMN_BLOCK * 3];
         let mut colour = [0u8; COLUMN_BLOCK * 3];
+        // Up to 127 rows, every key and limit fits a byte, and a vector compares 16 at a time.
+        let bytes = s.height <= 127;
+        let mut limit8 = [0u8; COLUMN_BLOCK * 3];
         for (block, offsets) in self.columns.chunks(COLUMN_BLOCK).enumerate() {
             let span = offsets.len() * 3;
             for (c, offset) in offsets.iter().enumerate() {
@@ -278,13 +281,20 @@ impl CameraRenderer {
                 colour[c * 3..c * 3 + 3].copy_from_slice(&rgb);
             }
             let (limit, colour) = (&limit[..span], &colour[..span]);
+            if bytes {
+                for (l8, l) in limit8.iter_mut().zip(limit) {
+                    *l8 = *l as u8;
+                }
+            }
             let first = block * COLUMN_BLOCK * 3;
             for (r, row) in out.pixels.chunks_exact_mut(stride).take(computed_rows).enumerate() {
                 let key = (2 * r as i32 + 1 - centre2).unsigned_abs() as u16;
                 let bg = self.background[r];
                 let row = &mut row[first..first + span];
-                for i in 0..span {
-                    row[i] = if key < limit[i] { colour[i] } else { bg };
+                if bytes {
+                    fill_span(row, key as u8, &limit8[..span], colour, bg);
+                } else {
+                    fill_span(row, key, limit, colour, bg);
                 }
             }
         }
@@ -313,6 +323,15 @@ impl CameraRenderer {
         let v = steps_reached_near(&self.shade_steps, d, shade_guess) as u8;
         let rgb = if hit.kind == Cell::Goal { [v, 0, 0] } else { [v, v, v] };
         (half, rgb)
+    }
+}
+
+/// One row's bytes of a block of columns: the slice's colour where the row's key is under the
+/// column's limit, else the background (branch-free, vectorised by the compiler).
+#[inline]
+fn fill_span<T: Copy + PartialOrd>(row: &mut [u8], key: T, limit: &[T], colour: &[u8], bg: u8) {
+    for ((px, l), c) in row.iter_mut().zip(limit).zip(colour) {
+        *px = if key < *l { *c } else { bg };
     }
 }
 
