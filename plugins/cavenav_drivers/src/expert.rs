@@ -422,7 +422,7 @@ fn explore_farthest(scratch: &mut Perception, preset: &Preset, steps: i32, steer
     }
     // The openings: runs of directions that reach (almost) as far as any.
     let threshold = settings.open_fraction * best;
-    let mut runs = openings(&reach, threshold);
+    let mut runs = openings(reach, threshold);
     let (first, width) = match settings.opening {
         // How many candidates the heading lies outside a run (0: inside). `min_by_key` keeps
         // the first of equals: ties go to the followed side.

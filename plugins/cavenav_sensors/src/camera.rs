@@ -150,11 +150,13 @@ fn steps_reached(steps: &[f32], d: f32) -> u32 {
 /// count: the steps at or beyond `d` are a prefix.
 #[inline]
 fn steps_reached_near(steps: &[f32], d: f32, guess: u32) -> u32 {
+    // `d` reaches step `i`; a NaN `d` reaches none.
+    let reaches = |i: usize| d <= steps[i];
     let mut n = (guess as usize).min(steps.len());
-    while n < steps.len() && d <= steps[n] {
+    while n < steps.len() && reaches(n) {
         n += 1;
     }
-    while n > 0 && !(d <= steps[n - 1]) {
+    while n > 0 && !reaches(n - 1) {
         n -= 1;
     }
     n as u32
