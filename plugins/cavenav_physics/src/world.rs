@@ -29,8 +29,9 @@
 
 use cavenav_core::{CaveMap, Contacts, Pose};
 use rapier2d::dynamics::{RigidBodyBuilder, RigidBodyHandle};
-use rapier2d::geometry::{ActiveCollisionTypes, ColliderBuilder, ColliderHandle};
+use rapier2d::geometry::{ActiveCollisionTypes, Ball, ColliderBuilder, ColliderHandle};
 use rapier2d::math::Vector;
+use rapier2d::parry::shape::Shape as _;
 use rapier2d::pipeline::PhysicsWorld as RapierWorld;
 use rapier2d::pipeline::QueryFilter;
 
@@ -97,6 +98,8 @@ pub struct PhysicsWorld {
     heading_deg: f32,
     /// What the last step found.
     last_contacts: Contacts,
+    /// The agent collider's shape, kept so that a step does not fetch it from the set.
+    ball: Ball,
     /// This tick's step of the agent, between `step_physics` and `write_back_poses`.
     pub(crate) tick: Option<AgentStep>,
 }
@@ -136,6 +139,7 @@ impl PhysicsWorld {
             map_colliders,
             heading_deg: start.heading_deg,
             last_contacts: Contacts::default(),
+            ball: Ball::new(radius),
             tick: None,
         })
     }
@@ -157,15 +161,13 @@ impl PhysicsWorld {
             body.set_position(at, true);
         }
         let mut contacts = Contacts::default();
-        let Some(ball) = colliders.get(self.agent_collider).map(|c| c.shared_shape().clone()) else {
-            return Ok(contacts);
-        };
+        let ball = &self.ball;
         let dispatcher = narrow_phase.query_dispatcher();
         let filter = QueryFilter::new().exclude_collider(self.agent_collider);
         let query = broad_phase.as_query_pipeline(dispatcher, bodies, colliders, filter);
         for (_, other) in query.intersect_aabb_conservative(ball.compute_aabb(&at)) {
             let pos12 = other.position().inv_mul(&at);
-            if !dispatcher.intersection_test(&pos12, other.shape(), &*ball).is_ok_and(|hit| hit.intersecting) {
+            if !dispatcher.intersection_test(&pos12, other.shape(), ball).is_ok_and(|hit| hit.intersecting) {
                 continue;
             }
             match ColliderTag::from_user_data(other.user_data) {
