@@ -45,6 +45,9 @@ def main():
     parser.add_argument("--driver", default="expert", help="expert, oracle or external")
     parser.add_argument("--agent-steps", type=int, default=400_000, help="agent-steps timed per count")
     args = parser.parse_args()
+    for binary in (args.old, args.new):
+        if not (os.path.isfile(binary) and os.access(binary, os.X_OK)):
+            parser.error(f"{binary}: no such executable (build one with cargo build --release)")
     counts = [int(n) for n in args.envs.split(",")]
     print(f"driver {args.driver}, {args.rounds} rounds in turns, medians; machine: {os.cpu_count()} cores")
     print("| threads | envs | old agent-steps/s | new agent-steps/s | new / old | new us/step/core |")
