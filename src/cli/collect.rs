@@ -22,7 +22,8 @@ pub struct CollectArgs {
     /// The policy driver's rules beyond the network (as `eval`'s); the labels stay the expert's.
     #[command(flatten)]
     pub reflexes: ReflexFlags,
-    /// Suites, comma-separated: test1, test2, test3, random, caves, approach, or map files.
+    /// Suites, comma-separated: test1, test2, test3, random, caves, approach, the mine families
+    /// (pillars, drifts, loops, chambers, ramps, pinches, mixed), handdrawn, or map files.
     #[arg(long, value_delimiter = ',', default_value = "random", value_name = "SUITE,...")]
     pub suite: Vec<String>,
     /// Episodes per suite.

@@ -37,7 +37,9 @@ pub struct Envs {
 /// The evaluation episodes: which suites, how many, under which seed.
 #[derive(Args, Debug, Clone)]
 pub struct EvalEpisodes {
-    /// Suites, comma-separated: test1, test2, test3, random, caves, approach, or map files.
+    /// Suites, comma-separated: test1, test2, test3, random, caves, approach; the mine families
+    /// pillars, drifts, loops, chambers, ramps, pinches, mixed (a fresh map each episode); handdrawn
+    /// (the hand-drawn maps in turn) or handdrawn/NAME (one of them); or map files.
     #[arg(long, value_delimiter = ',', default_value = "test1,test2,test3,random,caves", value_name = "SUITE,...")]
     pub suite: Vec<String>,
     /// Episodes per suite.

@@ -9,7 +9,10 @@ use cavenav_runs::assets;
 /// Arguments of `cavenav map`.
 #[derive(Args, Debug)]
 pub struct MapArgs {
-    /// Generator: winding (the paper's) or caves.
+    /// Generator: winding (the paper's), caves, or a mine family: pillars (room-and-pillar),
+    /// drifts (dead-end branches), loops (round pillar blocks), chambers (narrow passages),
+    /// ramps (switchbacks), pinches (3-cell pinch points), mixed (all of them, 120 x 90). Each
+    /// mine family's map has the size its preset section gives.
     #[arg(long, default_value = "winding", conflicts_with = "from")]
     pub generator: String,
     /// Seed of the map (and of its goal, with `--goal`).

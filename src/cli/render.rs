@@ -10,7 +10,8 @@ use super::flags::{Bars, DriverArg, ReflexFlags, Setup};
 /// Arguments of `cavenav render`.
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// Suite of the episode (test1, test2, test3, random, caves, approach, or a map file).
+    /// Suite of the episode (test1, test2, test3, random, caves, approach, a mine family such as
+    /// ramps, handdrawn, or a map file).
     #[arg(long, conflicts_with = "map", required_unless_present = "map")]
     pub suite: Option<String>,
     /// Index of the episode within the suite (as in `cavenav eval`).

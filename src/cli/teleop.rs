@@ -31,8 +31,8 @@ pub enum HeadlessDriver {
 /// Arguments of `cavenav teleop`.
 #[derive(Args, Debug)]
 pub struct TeleopArgs {
-    /// Suite of the episodes (test1, test2, test3, random, caves, approach): the next episode's map and goal
-    /// come from the next seed.
+    /// Suite of the episodes (test1, test2, test3, random, caves, approach, a mine family such
+    /// as pinches, handdrawn): the next episode's map and goal come from the next seed.
     #[arg(long, conflicts_with = "map")]
     pub suite: Option<String>,
     /// A map file (.txt or .png) to drive on instead of a suite: every episode on it (its goal,

@@ -11,6 +11,7 @@ mod features;
 mod files;
 mod map;
 mod messages;
+mod mines;
 mod plugin;
 mod progress;
 mod seeds;

@@ -8,6 +8,8 @@ use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub use crate::mines::*;
+
 /// Largest preset file read, in bytes (a preset is a few kB of TOML).
 pub const MAX_PRESET_BYTES: u64 = 1 << 20;
 /// Largest map width or height a preset may ask for, in cells (also the map files' limit).
@@ -69,6 +71,22 @@ pub struct Preset {
     pub winding: WindingSettings,
     /// The cellular-automata cave generator.
     pub caves: CavesSettings,
+    /// Room-and-pillar panels (a mine family, beyond the paper).
+    pub pillars: PillarsSettings,
+    /// Drifts with dead-end side branches (a mine family).
+    pub drifts: DriftsSettings,
+    /// Drifts round pillar blocks (a mine family).
+    pub loops: LoopsSettings,
+    /// Chambers joined by narrow passages (a mine family).
+    pub chambers: ChambersSettings,
+    /// Ramps with switchbacks (a mine family).
+    pub ramps: RampsSettings,
+    /// Drifts with pinch points (a mine family).
+    pub pinches: PinchesSettings,
+    /// All the mine families in one map.
+    pub mixed: MixedSettings,
+    /// The hand-drawn suite.
+    pub handdrawn: HanddrawnSettings,
     /// Agent kinematics and body.
     pub agent: AgentSettings,
     /// The LiDAR.
@@ -486,6 +504,17 @@ impl Preset {
         if !(1..=MAX_EPISODE_STEPS).contains(&c.max_steps) {
             return bad("caves.max_steps", c.max_steps.to_string(), "must be 1..=100000");
         }
+        crate::mines::MineSections {
+            pillars: &self.pillars,
+            drifts: &self.drifts,
+            loops: &self.loops,
+            chambers: &self.chambers,
+            ramps: &self.ramps,
+            pinches: &self.pinches,
+            mixed: &self.mixed,
+            handdrawn: &self.handdrawn,
+        }
+        .validate(path)?;
         let a = &self.agent;
         if !(a.forward_step > 0.0 && a.forward_step < 1.0) {
             return bad("agent.forward_step", a.forward_step.to_string(), "must be in (0, 1) cells");

@@ -7,7 +7,7 @@ use proptest::prelude::*;
 const PAPER: &str = include_str!("../../../assets/presets/paper.toml");
 
 /// Every number in the preset, as `[section] key`.
-const KEYS: [(&str, &str); 14] = [
+const KEYS: [(&str, &str); 22] = [
     ("world", "width"),
     ("world", "height"),
     ("winding", "hallway_length"),
@@ -22,6 +22,14 @@ const KEYS: [(&str, &str); 14] = [
     ("camera", "width"),
     ("episode", "max_steps"),
     ("episode", "oscillation_window"),
+    ("pillars", "pillar"),
+    ("drifts", "branches"),
+    ("loops", "loops"),
+    ("chambers", "chambers"),
+    ("ramps", "leg_max"),
+    ("pinches", "drift_width"),
+    ("mixed", "width"),
+    ("handdrawn", "max_steps"),
 ];
 
 fn check(text: &str) {
@@ -29,6 +37,7 @@ fn check(text: &str) {
         Ok(preset) => {
             assert!(preset.world.width <= MAX_WORLD_SIDE && preset.world.height <= MAX_WORLD_SIDE);
             assert!(preset.episode.max_steps <= MAX_EPISODE_STEPS && preset.caves.max_steps <= MAX_EPISODE_STEPS);
+            assert!(preset.mixed.width <= MAX_WORLD_SIDE && preset.mixed.max_steps <= MAX_EPISODE_STEPS);
             assert!(preset.lidar.rays <= 1024 && preset.camera.width <= 1024 && preset.camera.height <= 1024);
         }
         Err(e) => assert!(e.to_string().contains("fuzz.toml"), "{e}"),

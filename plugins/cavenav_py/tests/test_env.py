@@ -90,7 +90,7 @@ def test_reset_options_choose_the_suite_map_and_episode(tmp_path):
 
 
 def test_bad_arguments_raise_with_the_clis_messages(tmp_path):
-    with pytest.raises(ValueError, match=r"^no suite `nowhere`: choose from test1, test2, test3, random, caves, approach or give"):
+    with pytest.raises(ValueError, match=r"^no suite `nowhere`: choose from test1, test2, test3, random, caves, approach, pillars, drifts, loops, chambers, ramps, pinches, mixed, handdrawn or give"):
         cavenav.CaveEnv(suite="nowhere")
     bad = tmp_path / "bad.txt"
     bad.write_text("#####\n#S.?#\n#####\n")

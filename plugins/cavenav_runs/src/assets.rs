@@ -1,4 +1,4 @@
-//! Files shipped inside the binary (presets and the fixed test maps), so `cavenav` works from
+//! Files shipped inside the binary (presets, the fixed test maps and the hand-drawn maps), so `cavenav` works from
 //! any directory. A path on the command line always wins over a built-in name.
 
 use crate::error::bail;
@@ -14,6 +14,19 @@ pub const MAPS: &[(&str, &str)] = &[
     ("test1", include_str!("../../../assets/maps/test1.txt")),
     ("test2", include_str!("../../../assets/maps/test2.txt")),
     ("test3", include_str!("../../../assets/maps/test3.txt")),
+];
+
+/// The hand-drawn maps (`assets/maps/handdrawn/`, drawn by `tools/draw_maps.py`), by name: the
+/// `handdrawn` suite runs them in this order.
+pub const HANDDRAWN: &[(&str, &str)] = &[
+    ("drift", include_str!("../../../assets/maps/handdrawn/drift.txt")),
+    ("loop", include_str!("../../../assets/maps/handdrawn/loop.txt")),
+    ("chambers", include_str!("../../../assets/maps/handdrawn/chambers.txt")),
+    ("zigzag", include_str!("../../../assets/maps/handdrawn/zigzag.txt")),
+    ("pillars", include_str!("../../../assets/maps/handdrawn/pillars.txt")),
+    ("spiral", include_str!("../../../assets/maps/handdrawn/spiral.txt")),
+    ("pinch", include_str!("../../../assets/maps/handdrawn/pinch.txt")),
+    ("large", include_str!("../../../assets/maps/handdrawn/large.txt")),
 ];
 
 /// Loads a preset by built-in name (`paper`) or from a TOML file path.

@@ -7,7 +7,7 @@ use cavenav_core::{EpisodeEnded, Preset, SimTick, TickSystems};
 
 use crate::{Error, Result};
 use cavenav_judge::EpisodeLog;
-use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Generator, MapSource, Suite};
+use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, MapSource, Suite};
 use std::time::{Duration, Instant};
 
 use bevy_app::{PluginGroup, PluginGroupBuilder};
@@ -47,12 +47,18 @@ pub struct RunSpec {
     pub driver: String,
 }
 
-/// The settings a suite's episodes run under: `preset`, except that on generated caves the
-/// expert explores as `caves.expert_explore` says.
+/// The settings a suite's episodes run under: `preset`, except that on generated maps whose
+/// generator's section says how the expert explores (caves and the mine families:
+/// `expert_explore`), and on the hand-drawn maps (`handdrawn.expert_explore`), it explores so.
 pub fn suite_preset(suite: &Suite, preset: &Preset) -> Preset {
     let mut preset = preset.clone();
-    if matches!(suite.source, MapSource::Generated(Generator::Caves)) {
-        preset.expert.explore = preset.caves.expert_explore;
+    let explore = match &suite.source {
+        MapSource::Generated(generator) => generator.expert_explore(&preset),
+        _ if crate::suites::is_handdrawn(&suite.name) => Some(preset.handdrawn.expert_explore),
+        _ => None,
+    };
+    if let Some(explore) = explore {
+        preset.expert.explore = explore;
     }
     preset
 }

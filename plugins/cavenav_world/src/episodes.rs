@@ -17,6 +17,9 @@ pub enum MapSource {
     /// The same map every episode (its start kept); its goal if it has one, else a goal drawn
     /// per episode.
     Fixed(CaveMap),
+    /// Several maps in turn: episode `i` runs on map `i % n` (its start kept); its goal if it
+    /// has one, else a goal drawn per episode. With no map, every episode fails to start.
+    Cycle(Vec<CaveMap>),
     /// A fresh map per episode from a generator.
     Generated(Generator),
     /// A fresh map per episode from a generator, with the start moved a short drive from the
@@ -74,10 +77,17 @@ impl Suite {
         let seed = self.episode_seed(master_seed, index);
         let mut map = match &self.source {
             MapSource::Fixed(map) => map.clone(),
+            MapSource::Cycle(maps) => match maps.get((index % maps.len().max(1) as u64) as usize) {
+                Some(map) => map.clone(),
+                None => {
+                    let why = "the suite holds no map".into();
+                    return Err(WorldError::GenerationFailed { generator: "cycle", seed, attempts: 0, why });
+                }
+            },
             MapSource::Generated(generator) | MapSource::Approach(generator) => generator.generate(preset, seed)?,
         };
         let goal = match (&self.source, map.goal()) {
-            (MapSource::Fixed(_), Some(goal)) => goal,
+            (MapSource::Fixed(_) | MapSource::Cycle(_), Some(goal)) => goal,
             _ => place_goal(&mut map, seed, preset.agent.radius)?,
         };
         if matches!(self.source, MapSource::Approach(_)) {

@@ -10,6 +10,7 @@ mod files;
 mod generator;
 mod goal;
 mod grid;
+mod mines;
 mod png;
 mod rng;
 mod test_maps;
@@ -28,6 +29,10 @@ pub use error::{Location, MapFileProblem, WorldError};
 pub use files::{load_map, save_map, MapFormat};
 pub use generator::Generator;
 pub use goal::place_goal;
+pub use mines::{
+    generate_chambers, generate_drifts, generate_loops, generate_mixed, generate_pillars, generate_pinches,
+    generate_ramps, DeadEnd, Layout, MineMap, Passage, Pinch, Ring, Switchback,
+};
 pub use png::{from_image, load_png, save_png, to_image, FREE_RGB, GOAL_RGB, START_RGB, WALL_RGB};
 pub use test_maps::{TestMap, TEST_MAPS};
 pub use text::{

@@ -29,6 +29,11 @@ pub(crate) fn chance(rng: &mut ChaCha8Rng, p: f32) -> bool {
     unit < p
 }
 
+/// A uniform number in `[0, 1)` (24-bit resolution).
+pub(crate) fn unit(rng: &mut ChaCha8Rng) -> f32 {
+    (rng.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
 /// Fisher-Yates shuffle driven by [`below`].
 pub(crate) fn shuffle<T>(rng: &mut ChaCha8Rng, items: &mut [T]) {
     for i in (1..items.len()).rev() {
