@@ -136,6 +136,23 @@ fn map_command_writes_text_and_png() {
 }
 
 #[test]
+fn map_command_draws_every_mine_family() {
+    // Each family at its preset size (mixed: 120 x 90), the same map for the same seed.
+    let dir = tempfile::tempdir().unwrap();
+    for family in ["pillars", "drifts", "loops", "chambers", "ramps", "pinches", "mixed"] {
+        let (a, b) = (dir.path().join(format!("{family}.png")), dir.path().join(format!("{family}.txt")));
+        for path in [&a, &b] {
+            let out = cavenav(&["map", "--generator", family, "--seed", "5", "--out", path.to_str().unwrap()]);
+            assert!(out.status.success(), "{family}: {}", stderr(&out));
+        }
+        let (png, txt) = (cavenav_world::load_map(&a).unwrap(), cavenav_world::load_map(&b).unwrap());
+        assert_eq!(png.cells(), txt.cells(), "{family}");
+        let size = if family == "mixed" { (120, 90) } else { (80, 60) };
+        assert_eq!((txt.width(), txt.height()), size, "{family}");
+    }
+}
+
+#[test]
 fn gpu_sensors_give_the_same_report_as_cpu() {
     // Skips loudly without an adapter, unless CAVENAV_REQUIRE_GPU=1 (as in CI).
     if cavenav_gpu::testing::gpu_or_skip("gpu_sensors_give_the_same_report_as_cpu").is_none() {

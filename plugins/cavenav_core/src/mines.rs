@@ -49,8 +49,8 @@ impl Default for PillarsSettings {
             entry_width: 5,
             robbed: 0.1,
             blocked: 0.15,
-            max_steps: 4000,
-            expert_explore: Explore::WallFollow,
+            max_steps: 6000,
+            expert_explore: Explore::Farthest,
         }
     }
 }
@@ -108,7 +108,7 @@ impl Default for DriftsSettings {
             branch_angle_max_deg: 150.0,
             dog_leg: 0.3,
             rock: 3,
-            max_steps: 4000,
+            max_steps: 6000,
             expert_explore: Explore::WallFollow,
         }
     }
@@ -151,8 +151,8 @@ impl Default for LoopsSettings {
             block_max: 10,
             spurs: 2,
             rock: 3,
-            max_steps: 4000,
-            expert_explore: Explore::WallFollow,
+            max_steps: 6000,
+            expert_explore: Explore::Farthest,
         }
     }
 }
@@ -196,7 +196,7 @@ impl Default for ChambersSettings {
             passage_width: 5.0,
             extra: 0.2,
             rock: 3,
-            max_steps: 4000,
+            max_steps: 6000,
             expert_explore: Explore::WallFollow,
         }
     }
@@ -244,7 +244,7 @@ impl Default for RampsSettings {
             turn_min_deg: 120.0,
             turn_max_deg: 150.0,
             rock: 3,
-            max_steps: 4000,
+            max_steps: 6000,
             expert_explore: Explore::WallFollow,
         }
     }
@@ -291,7 +291,7 @@ impl Default for PinchesSettings {
             pinch_width: 3,
             pinch_length: 3,
             rock: 3,
-            max_steps: 4000,
+            max_steps: 6000,
             expert_explore: Explore::WallFollow,
         }
     }
@@ -330,7 +330,7 @@ impl Default for MixedSettings {
             parts_down: 2,
             drift_width: 6.0,
             extra_joins: 1,
-            max_steps: 10000,
+            max_steps: 12000,
             expert_explore: Explore::WallFollow,
         }
     }
@@ -348,7 +348,7 @@ pub struct HanddrawnSettings {
 
 impl Default for HanddrawnSettings {
     fn default() -> Self {
-        Self { max_steps: 6000, expert_explore: Explore::WallFollow }
+        Self { max_steps: 12000, expert_explore: Explore::WallFollow }
     }
 }
 

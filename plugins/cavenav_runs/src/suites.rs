@@ -82,7 +82,11 @@ pub fn resolve_suite(name: &str, preset: &Preset) -> Result<Suite> {
         let file = format!("built-in map `{name}`");
         let map = cavenav_world::parse_text(text, &file)?;
         let max_steps = preset.handdrawn.max_steps;
-        return checked(Suite { name: name.into(), seed_name: None, source: MapSource::Fixed(map), max_steps }, preset, &file);
+        return checked(
+            Suite { name: name.into(), seed_name: None, source: MapSource::Fixed(map), max_steps },
+            preset,
+            &file,
+        );
     }
     let path = Path::new(name);
     if path.extension().is_some() && path.exists() {
@@ -115,10 +119,16 @@ fn handdrawn(preset: &Preset) -> Result<Suite> {
         check_fixed(&map, preset, &file)?;
         maps.push(map);
     }
-    let suite =
-        Suite { name: "handdrawn".into(), seed_name: None, source: MapSource::Cycle(maps), max_steps: preset.handdrawn.max_steps };
+    let suite = Suite {
+        name: "handdrawn".into(),
+        seed_name: None,
+        source: MapSource::Cycle(maps),
+        max_steps: preset.handdrawn.max_steps,
+    };
     for index in 0..assets::HANDDRAWN.len() as u64 {
-        suite.setup(preset, 0, index).with_context(|| format!("map {index} of suite `handdrawn` cannot host an episode"))?;
+        suite
+            .setup(preset, 0, index)
+            .with_context(|| format!("map {index} of suite `handdrawn` cannot host an episode"))?;
     }
     Ok(suite)
 }
@@ -229,7 +239,10 @@ mod tests {
         for index in 0..2 * maps.len() as u64 {
             let setup = suite.setup(&preset, 0, index).unwrap();
             let map = &maps[index as usize % maps.len()];
-            assert_eq!((setup.map.width(), setup.map.height(), setup.map.start), (map.width(), map.height(), map.start));
+            assert_eq!(
+                (setup.map.width(), setup.map.height(), setup.map.start),
+                (map.width(), map.height(), map.start)
+            );
         }
         assert!(maps.iter().any(|m| (m.width(), m.height()) == (120, 90)), "the large map");
         // One map alone, by name; a wrong name lists the right ones.

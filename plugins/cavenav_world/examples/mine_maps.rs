@@ -1,27 +1,38 @@
-//! Writes mine maps as text: `cargo run -p cavenav_world --example mine_maps -- DIR FAMILY SEED...`.
-use cavenav_core::Preset;
+//! Writes maps of a mine family as text and prints what each holds.
+//!
+//! `cargo run -p cavenav_world --example mine_maps -- DIR FAMILY SEED...`, with FAMILY one of
+//! pillars, drifts, loops, chambers, ramps, pinches, mixed; the maps are drawn under the paper
+//! preset and written to `DIR/FAMILY_SEED.txt`.
 
-fn main() {
+use std::path::Path;
+
+use cavenav_core::Preset;
+use cavenav_world::{MineMap, WorldError};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let (dir, family) = (&args[0], args[1].as_str());
+    let [dir, family, seeds @ ..] = args.as_slice() else {
+        return Err("usage: mine_maps DIR FAMILY SEED...".into());
+    };
+    let generate: fn(&Preset, u64) -> Result<MineMap, WorldError> = match family.as_str() {
+        "pillars" => cavenav_world::generate_pillars,
+        "drifts" => cavenav_world::generate_drifts,
+        "loops" => cavenav_world::generate_loops,
+        "chambers" => cavenav_world::generate_chambers,
+        "ramps" => cavenav_world::generate_ramps,
+        "pinches" => cavenav_world::generate_pinches,
+        "mixed" => cavenav_world::generate_mixed,
+        other => return Err(format!("no mine family `{other}`").into()),
+    };
     let preset = Preset::paper();
-    for seed in &args[2..] {
-        let seed: u64 = seed.parse().unwrap();
-        let m = match family {
-            "pillars" => cavenav_world::generate_pillars(&preset, seed),
-            "drifts" => cavenav_world::generate_drifts(&preset, seed),
-            "loops" => cavenav_world::generate_loops(&preset, seed),
-            "chambers" => cavenav_world::generate_chambers(&preset, seed),
-            "ramps" => cavenav_world::generate_ramps(&preset, seed),
-            "pinches" => cavenav_world::generate_pinches(&preset, seed),
-            _ => cavenav_world::generate_mixed(&preset, seed),
-        }
-        .unwrap();
-        let path = format!("{dir}/{family}_{seed}.txt");
-        cavenav_world::save_map(&m.map, std::path::Path::new(&path)).unwrap();
+    for seed in seeds {
+        let m = generate(&preset, seed.parse()?)?;
+        let path = Path::new(dir).join(format!("{family}_{seed}.txt"));
+        cavenav_world::save_map(&m.map, &path)?;
         let l = &m.layout;
         println!(
-            "{path}: attempt {} pillars {} dead_ends {} rings {} passages {} switchbacks {} pinches {} parts {:?}",
+            "{}: attempt {}, {} pillars, {} dead ends, {} rings, {} passages, {} switchbacks, {} pinches, parts {:?}",
+            path.display(),
             m.attempt,
             l.pillars,
             l.dead_ends.len(),
@@ -32,4 +43,5 @@ fn main() {
             l.parts
         );
     }
+    Ok(())
 }

@@ -36,14 +36,6 @@ pub fn generate_drifts(preset: &Preset, seed: u64) -> Result<MineMap, WorldError
     })
 }
 
-/// A straight piece of a drift: its ends and the id range of the drift it belongs to.
-#[derive(Clone, Copy)]
-struct Piece {
-    a: Vec2,
-    b: Vec2,
-    ids: (u32, u32),
-}
-
 /// Draws a drift and its branches into `area`.
 pub(crate) fn plan(
     sketch: &mut Sketch,
@@ -72,11 +64,16 @@ pub(crate) fn plan(
         Vec2::new(c.x + jitter * area.width() as f32, y)
     };
     if !area.holds(first, margin) {
-        return Err(format!("a {} x {} box is too small for a drift {} wide", area.width(), area.height(), s.drift_width));
+        return Err(format!(
+            "a {} x {} box is too small for a drift {} wide",
+            area.width(),
+            area.height(),
+            s.drift_width
+        ));
     }
 
-    let first_id = sketch.next_id();
-    let mut main: Vec<Piece> = Vec::new();
+    // The main drift's segments: (from, to, id).
+    let mut main: Vec<(Vec2, Vec2, u32)> = Vec::new();
     let (mut at, mut heading) = (first, base + uniform(rng, -s.bend_deg, s.bend_deg) / 2.0);
     for _ in 0..64 {
         // Tries turn from the way on toward the first way, more with each try.
@@ -85,7 +82,7 @@ pub(crate) fn plan(
             let toward = heading + (base - heading) * k as f32 / 7.0;
             let h = (toward + uniform(rng, -s.bend_deg, s.bend_deg)).clamp(base - 60.0, base + 60.0);
             let to = at + dir(h) * s.segment as f32 * uniform(rng, 0.7, 1.3);
-            let last = main.last().map_or(0, |p| p.ids.1);
+            let last = main.last().map_or(0, |m| m.2);
             if area.holds(to, margin) && sketch.clear(at, to, half, rock, area, |id| id == last) {
                 next = Some((h, to));
                 break;
@@ -94,7 +91,7 @@ pub(crate) fn plan(
         let Some((h, to)) = next else { break };
         let id = sketch.id();
         sketch.carve_segment(at, to, half, id);
-        main.push(Piece { a: at, b: to, ids: (id, id) });
+        main.push((at, to, id));
         (at, heading) = (to, h);
     }
     // The main drift crosses at least half the box.
@@ -102,22 +99,20 @@ pub(crate) fn plan(
     if main.len() < 2 || (at - first).dot(dir(base)) < long / 2.0 {
         return Err(format!("the main drift crosses only {:.0} of {long} cells", (at - first).dot(dir(base))));
     }
-    let main_ids = (first_id, main.last().map_or(first_id, |p| p.ids.1));
-    let ports: Vec<Vec2> = main.iter().map(|p| p.a).chain(Some(at)).collect();
-    let pieces: Vec<Piece> = main.iter().map(|p| Piece { ids: main_ids, ..*p }).collect();
+    let (lo, hi) = (main[0].2, main[main.len() - 1].2);
+    let ports: Vec<Vec2> = main.iter().map(|m| m.0).chain(Some(at)).collect();
 
     let mut branches = 0;
     for _ in 0..s.branches * TRIES_PER_BRANCH {
         if branches == s.branches {
             break;
         }
-        let parent = pieces[below(rng, pieces.len() as u32) as usize];
-        let root = parent.a.lerp(parent.b, uniform(rng, 0.15, 0.85));
+        let (a, b, _) = main[below(rng, main.len() as u32) as usize];
+        let root = a.lerp(b, uniform(rng, 0.15, 0.85));
         let angle = uniform(rng, s.branch_angle_min_deg, s.branch_angle_max_deg);
         let turn = if chance(rng, 0.5) { angle } else { -angle };
-        let h = angle_of(parent.b - parent.a) + turn;
+        let h = angle_of(b - a) + turn;
         let end = root + dir(h) * uniform(rng, s.branch_min as f32, s.branch_max as f32 + 1.0);
-        let (lo, hi) = parent.ids;
         if !(area.holds(end, margin) && sketch.clear(root, end, half, rock, area, |id| (lo..=hi).contains(&id))) {
             continue;
         }
@@ -141,7 +136,7 @@ pub(crate) fn plan(
     if branches * 2 < s.branches {
         return Err(format!("only {branches} of {} branches fit", s.branches));
     }
-    Ok(Part { start: first, facing: main[0].b - main[0].a, ports })
+    Ok(Part { start: first, facing: main[0].1 - main[0].0, ports })
 }
 
 #[cfg(test)]

@@ -26,9 +26,7 @@ const TRIES: u32 = 30;
 /// Errors: [`WorldError::GenerationFailed`] when not even one ring fits, [`WorldError::BadRadius`].
 pub fn generate_loops(preset: &Preset, seed: u64) -> Result<MineMap, WorldError> {
     let s = &preset.loops;
-    generate("loops", preset, seed, (s.width, s.height), |sketch, area, layout, rng| {
-        plan(sketch, area, s, layout, rng)
-    })
+    generate("loops", preset, seed, (s.width, s.height), |sketch, area, layout, rng| plan(sketch, area, s, layout, rng))
 }
 
 /// A ring drawn: its block's middle and corners, and its ids.
@@ -67,7 +65,8 @@ pub(crate) fn plan(
         let edges = || (0..corners.len()).map(|k| (corners[k], corners[(k + 1) % corners.len()]));
         // The block keeps rock round its middle, and the ring keeps rock from everything else.
         let inner = edges().map(|(a, b)| distance_to_segment(centre, a, b)).fold(f32::MAX, f32::min) - half;
-        if inner < 1.5 || !edges().all(|(a, b)| area.holds(a, half + rock) && sketch.clear(a, b, half, rock, area, |_| false))
+        if inner < 1.5
+            || !edges().all(|(a, b)| area.holds(a, half + rock) && sketch.clear(a, b, half, rock, area, |_| false))
         {
             continue;
         }

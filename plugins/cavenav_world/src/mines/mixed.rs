@@ -180,7 +180,13 @@ fn draw(
         "ramps" => {
             let s = &preset.ramps;
             let leg_min = s.leg_min.min(side / 2).max(1);
-            ramps::plan(sketch, cell, &RampsSettings { leg_min, leg_max: s.leg_max.max(leg_min), ..s.clone() }, layout, rng)
+            ramps::plan(
+                sketch,
+                cell,
+                &RampsSettings { leg_min, leg_max: s.leg_max.max(leg_min), ..s.clone() },
+                layout,
+                rng,
+            )
         }
         _ => {
             let s = &preset.pinches;

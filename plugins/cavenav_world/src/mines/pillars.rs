@@ -102,7 +102,8 @@ pub(crate) fn plan(
     }
 
     // The rim's intersections: ports, and the start with its way in.
-    let middle = |a: i32, b: i32| Vec2::new((x0 + a * pitch) as f32, (y0 + b * pitch) as f32) + Vec2::splat(e as f32 / 2.0);
+    let middle =
+        |a: i32, b: i32| Vec2::new((x0 + a * pitch) as f32, (y0 + b * pitch) as f32) + Vec2::splat(e as f32 / 2.0);
     let mut rim: Vec<(Vec2, Vec2)> = Vec::new();
     for b in 0..=ny {
         for a in 0..=nx {

@@ -112,7 +112,8 @@ pub(crate) fn plan(
                 }
             }
         }
-        let corners = [cell + across * first_free, cell + d * (s.pinch_length as i32 - 1) + across * (first_free + pw - 1)];
+        let corners =
+            [cell + across * first_free, cell + d * (s.pinch_length as i32 - 1) + across * (first_free + pw - 1)];
         layout.pinches.push(Pinch { lo: corners[0].min(corners[1]), hi: corners[0].max(corners[1]), along: d });
     }
     let ports = legs.iter().map(|l| l.0).chain(Some(at)).collect();

@@ -30,9 +30,7 @@ const SLOPE: (f32, f32) = (5.0, 30.0);
 /// `leg_min`, or turns that leave no slope), [`WorldError::BadRadius`].
 pub fn generate_ramps(preset: &Preset, seed: u64) -> Result<MineMap, WorldError> {
     let s = &preset.ramps;
-    generate("ramps", preset, seed, (s.width, s.height), |sketch, area, layout, rng| {
-        plan(sketch, area, s, layout, rng)
-    })
+    generate("ramps", preset, seed, (s.width, s.height), |sketch, area, layout, rng| plan(sketch, area, s, layout, rng))
 }
 
 /// Draws a ramp into `area`.

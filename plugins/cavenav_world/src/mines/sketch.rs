@@ -55,9 +55,8 @@ impl Area {
     /// A point drawn uniformly in the box less `margin` on every side (`None` if nothing is left).
     pub fn point(self, rng: &mut ChaCha8Rng, margin: f32) -> Option<Vec2> {
         let (w, h) = (self.width() as f32 - 2.0 * margin, self.height() as f32 - 2.0 * margin);
-        (w > 0.0 && h > 0.0).then(|| {
-            Vec2::new(self.x0 as f32 + margin + unit(rng) * w, self.y0 as f32 + margin + unit(rng) * h)
-        })
+        (w > 0.0 && h > 0.0)
+            .then(|| Vec2::new(self.x0 as f32 + margin + unit(rng) * w, self.y0 as f32 + margin + unit(rng) * h))
     }
 }
 
