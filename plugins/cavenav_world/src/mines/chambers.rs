@@ -63,10 +63,9 @@ pub(crate) fn plan(
         };
         let mut best: Option<(f32, Vec2)> = None;
         for _ in 0..PLACES {
-            if let Some(c) = area.point(rng, r.max_element() + rock + 1.0) {
-                if best.is_none_or(|(g, _)| gap(c) > g) {
-                    best = Some((gap(c), c));
-                }
+            let place = area.point(rng, r.max_element() + rock + 1.0);
+            if let Some(c) = place.filter(|&c| best.is_none_or(|(g, _)| gap(c) > g)) {
+                best = Some((gap(c), c));
             }
         }
         let Some((gap, c)) = best else { continue };
