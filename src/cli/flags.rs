@@ -83,6 +83,8 @@ pub enum DriverArg {
     Oracle,
     /// A trained network (`--model FILE`), from the agent's own camera and LiDAR.
     Policy,
+    /// The exploring expert: frontier exploration on its own map memory (beyond the paper).
+    Explorer,
 }
 
 impl From<DriverArg> for DriverChoice {
@@ -91,6 +93,7 @@ impl From<DriverArg> for DriverChoice {
             DriverArg::Expert => DriverChoice::Expert,
             DriverArg::Oracle => DriverChoice::Oracle,
             DriverArg::Policy => DriverChoice::Policy,
+            DriverArg::Explorer => DriverChoice::Explorer,
         }
     }
 }

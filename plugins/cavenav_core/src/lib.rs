@@ -10,6 +10,7 @@ mod drivers;
 mod features;
 mod files;
 mod map;
+mod memory;
 mod messages;
 mod mines;
 mod plugin;
@@ -23,6 +24,7 @@ pub use drivers::{set_driver, Driver, DriverAppExt, DriverEntry, Drivers, Sensor
 pub use features::*;
 pub use files::{read_capped, read_capped_to_string, same_file};
 pub use map::{CaveMap, Cell, MapError};
+pub use memory::{ExplorerSettings, MemorySettings};
 pub use messages::{EpisodeEnded, Outcome};
 pub use plugin::{CorePlugin, SimTick, TickSystems};
 pub use progress::{Progress, Silent};

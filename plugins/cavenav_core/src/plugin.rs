@@ -19,6 +19,9 @@ pub struct SimTick;
 pub enum TickSystems {
     /// Every sensor writes its reading into its component.
     Sense,
+    /// Memories built from this tick's readings (the `cavenav_memory` map of what the agent has
+    /// sensed): after every sensor, before anyone reads them.
+    Remember,
     /// Teachers label the sensed state before any driver acts (DAgger: the expert's action on
     /// the states a policy visits, in `ExpertLabel`).
     Label,
@@ -57,6 +60,7 @@ impl Plugin for CorePlugin {
             SimTick,
             (
                 TickSystems::Sense,
+                TickSystems::Remember,
                 TickSystems::Label,
                 TickSystems::Decide,
                 TickSystems::Perturb,

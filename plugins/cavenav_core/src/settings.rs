@@ -99,6 +99,10 @@ pub struct Preset {
     pub expert: ExpertSettings,
     /// Which ray caster renders the sensors.
     pub sensors: SensorSettings,
+    /// The map memory (beyond the paper: its proposed future work).
+    pub memory: crate::MemorySettings,
+    /// The exploring expert, which plans on the map memory.
+    pub explorer: crate::ExplorerSettings,
 }
 
 /// Which ray caster renders the LiDAR and camera (`--sensors cpu|gpu|auto`). Both give
@@ -515,6 +519,7 @@ impl Preset {
             handdrawn: &self.handdrawn,
         }
         .validate(path)?;
+        self.memory.validate(&self.explorer, path)?;
         let a = &self.agent;
         if !(a.forward_step > 0.0 && a.forward_step < 1.0) {
             return bad("agent.forward_step", a.forward_step.to_string(), "must be in (0, 1) cells");

@@ -293,11 +293,26 @@ pub fn contact_guard(
     preset: &Preset,
     scratch: &mut Perception,
 ) -> Action {
+    contact_test(action, lidar, camera, preset, scratch, REFLEX_WIDTH_SLACK)
+}
+
+/// The expert's contact test (rule 5) for any driver's action, with the body widened by
+/// `width_slack` on each side (the expert's own: 0, the bare body; [`contact_guard`]'s: 0.1).
+/// A driver that keeps its own clearance from walls, as the exploring expert does in narrow
+/// passages (0.08 cells), tests the bare body.
+pub fn contact_test(
+    action: Action,
+    lidar: &Lidar,
+    camera: &Camera,
+    preset: &Preset,
+    scratch: &mut Perception,
+    width_slack: f32,
+) -> Action {
     if action != Action::Forward {
         return action;
     }
     perceive(lidar, camera, preset, scratch);
-    guard_forward(action, scratch, preset, REFLEX_WIDTH_SLACK)
+    guard_forward(action, scratch, preset, width_slack)
 }
 
 /// Turn toward `bearing` (degrees, negative = left) when it is more than `half_step` away; else

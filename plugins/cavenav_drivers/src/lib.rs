@@ -17,7 +17,8 @@ use bevy_ecs::prelude::*;
 use cavenav_core::{DriverAppExt, SensorReadback, SimTick, TickSystems};
 
 pub use expert::{
-    contact_guard, decide_expert, expert_action, free_length, perceive, ExpertDriven, GoalSighting, Perception,
+    contact_guard, contact_test, decide_expert, expert_action, free_length, perceive, ExpertDriven, GoalSighting,
+    Perception,
 };
 pub use external::{apply_external_actions, ExternalAction, ExternalDriven, ExternalDriverPlugin, EXTERNAL};
 pub use geometry::{disk_is_clear, swept_disk_is_clear, wall_distance};

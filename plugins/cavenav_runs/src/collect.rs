@@ -227,6 +227,7 @@ fn collect_suite(
     let backend = sensors::resolve(spec.sensors, preset);
     let mut run = EvalRun::with_plugins(run_spec, |app| {
         sensors::add(app, backend);
+        spec.driver.add_to(app);
         if let Some(extend) = extend {
             extend(app);
         }

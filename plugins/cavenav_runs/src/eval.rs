@@ -27,6 +27,8 @@ pub enum DriverChoice {
     Oracle,
     /// A trained network (`model`), from the agent's own camera and LiDAR.
     Policy,
+    /// The exploring expert: frontier exploration on the agent's map memory (beyond the paper).
+    Explorer,
 }
 
 impl DriverChoice {
@@ -36,6 +38,15 @@ impl DriverChoice {
             DriverChoice::Expert => cavenav_drivers::EXPERT,
             DriverChoice::Oracle => cavenav_drivers::ORACLE,
             DriverChoice::Policy => cavenav_policy::POLICY,
+            DriverChoice::Explorer => cavenav_memory::EXPLORER,
+        }
+    }
+
+    /// Adds the plugins the driver needs beyond the headless ones (the exploring expert and
+    /// its map memory; a policy's are added with its model).
+    pub(crate) fn add_to(self, app: &mut App) {
+        if self == DriverChoice::Explorer {
+            app.add_plugins(cavenav_memory::ExplorerPlugin);
         }
     }
 }
@@ -177,6 +188,7 @@ fn run_evaluation(spec: &EvalSpec, progress: &dyn Progress, extend: Option<&dyn 
         };
         let results = EvalRun::with_plugins(run_spec, |app| {
             sensors::add(app, backend);
+            spec.driver.add_to(app);
             if let Some(extend) = extend {
                 extend(app);
             }

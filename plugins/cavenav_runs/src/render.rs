@@ -99,6 +99,7 @@ pub fn render(spec: &RenderSpec, progress: &dyn Progress) -> Result<RenderReport
     };
     let mut run = EvalRun::with_plugins(run_spec, |app| {
         sensors::add(app, backend);
+        spec.driver.add_to(app);
         // The dump reads every sensor of every agent, whoever drives it.
         app.world_mut().resource_mut::<cavenav_sensors::SensorConsumers>().every_agent =
             cavenav_sensors::SensorReadback::BOTH;
