@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::flags::{Bars, DriverArg, Envs, ReflexFlags, Setup, MAX_EPISODES};
+use super::flags::{Bars, DriverArg, Envs, ReflexFlags, Setup, TeacherArg, MAX_EPISODES};
 
 /// Arguments of `cavenav collect`.
 #[derive(Args, Debug)]
@@ -46,6 +46,10 @@ pub struct CollectArgs {
     /// Dataset directory: created, or continued when it holds a dataset.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Who labels the frames when they are labelled (`--driver policy`, or noise): the paper's
+    /// expert, or the exploring expert (the dataset then records the map memory too).
+    #[arg(long, value_enum, default_value = "expert")]
+    pub teacher: TeacherArg,
 }
 
 /// Runs `cavenav collect`.
@@ -67,6 +71,7 @@ pub fn run(args: CollectArgs) -> Result<()> {
         sensors: args.setup.sensors,
         noise: args.noise,
         out: args.out.clone(),
+        teacher: args.teacher.into(),
     };
     let started = Instant::now();
     let report = cavenav_runs::collect(&spec, &Bars::default())?;

@@ -158,3 +158,22 @@ impl Progress for Bars {
         self.print(&format!("warning: {text}"));
     }
 }
+
+/// Teachers selectable on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum TeacherArg {
+    /// The scripted expert, the paper's teacher.
+    #[default]
+    Expert,
+    /// The exploring expert, on the agent's map memory (beyond the paper).
+    Explorer,
+}
+
+impl From<TeacherArg> for cavenav_runs::Teacher {
+    fn from(t: TeacherArg) -> Self {
+        match t {
+            TeacherArg::Expert => cavenav_runs::Teacher::Expert,
+            TeacherArg::Explorer => cavenav_runs::Teacher::Explorer,
+        }
+    }
+}

@@ -26,8 +26,14 @@ pub struct PipelineArgs {
     /// Exploration noise of the expert's demonstrations (`cavenav collect --noise`).
     #[arg(long, default_value_t = 0.2, value_name = "RATE", allow_negative_numbers = true)]
     pub noise: f32,
+    /// Who demonstrates and labels DAgger's rollouts: the paper's expert, or the exploring
+    /// expert on the map memory (beyond the paper; evaluated beside the others). Give it a
+    /// network that reads the memory: `--model-config memory`.
+    #[arg(long, value_enum, default_value = "expert")]
+    pub teacher: super::flags::TeacherArg,
     /// Network: `fast` (stride-2 convolutions, previous action as input), `paper` (the
-    /// authors' network: about 13x slower), or a ModelConfig file.
+    /// authors' network: about 13x slower), `memory` (`fast` on the map memory's crop and the
+    /// LiDAR), or a ModelConfig file.
     #[arg(long, default_value = "fast", value_name = "NAME|FILE")]
     pub model_config: String,
     /// Behaviour-cloning epochs (DAgger's rounds train on the same demonstrations again).
@@ -87,6 +93,7 @@ impl PipelineArgs {
             out: self.out.clone(),
             demos: self.demos.clone(),
             noise: self.noise,
+            teacher: self.teacher.into(),
             model_config: self.model_config.clone(),
             epochs: self.epochs as usize,
             batch: self.batch as usize,

@@ -67,6 +67,16 @@ pub struct Explorer {
     scratch: Perception,
 }
 
+impl Explorer {
+    /// Forgets the plan when `episode` is not the one it was made in.
+    pub fn start_episode(&mut self, episode: &Episode) {
+        let key = (episode.index, episode.seed);
+        if self.episode != Some(key) {
+            *self = Explorer { episode: Some(key), ..Explorer::default() };
+        }
+    }
+}
+
 /// The system set of [`ExplorerPlugin`], inside [`TickSystems::Decide`].
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ExplorerSystems;
@@ -116,10 +126,7 @@ pub fn decide_explorer(
         .collect();
     jobs.par_iter_mut().for_each(|(episode, memory, lidar, camera, explorer, action)| {
         let explorer = explorer.as_mut();
-        let key = (episode.index, episode.seed);
-        if explorer.episode != Some(key) {
-            *explorer = Explorer { episode: Some(key), ..Explorer::default() };
-        }
+        explorer.start_episode(episode);
         let chosen = explorer_action(memory, explorer, lidar, camera, preset, config, episode.steps);
         action.set_if_neq(chosen);
     });

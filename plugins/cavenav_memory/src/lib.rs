@@ -2,6 +2,7 @@
 
 mod explorer;
 mod grid;
+mod teacher;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
@@ -12,8 +13,12 @@ use cavenav_core::{
 use glam::Vec2;
 use rayon::prelude::*;
 
-pub use explorer::{decide_explorer, explorer_action, Explorer, ExplorerDriven, ExplorerPlugin, EXPLORER};
+pub use explorer::{
+    decide_explorer, explorer_action, frontiers, Explorer, ExplorerDriven, ExplorerPlugin, ExplorerSystems, Target,
+    EXPLORER,
+};
 pub use grid::{Known, OccupancyGrid};
+pub use teacher::{label_explorer, ExplorerLabelSystems, ExplorerLabelsPlugin, ExplorerTeacher};
 
 /// Name of the memory's observation feature.
 pub const FEATURE: &str = "memory";

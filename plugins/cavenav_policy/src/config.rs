@@ -150,14 +150,29 @@ impl ModelConfig {
         Self { name: "fast".into(), conv_stride: 2, previous_action: true, ..Self::paper() }
     }
 
-    /// The built-in configs by name: `paper` and `fast`.
-    pub const BUILTIN: &'static [&'static str] = &["paper", "fast"];
+    /// Beyond the paper: `fast` reading the map memory's crop (`cavenav_memory`, 32 x 32 x 4) in
+    /// place of the camera, with the LiDAR: the memory holds what the camera showed (free
+    /// space, the goal) and what the agent saw before.
+    pub fn memory() -> Self {
+        Self {
+            name: "memory".into(),
+            inputs: vec!["memory".into(), LIDAR.into()],
+            image_height: 32,
+            image_width: 32,
+            image_channels: 4,
+            ..Self::fast()
+        }
+    }
+
+    /// The built-in configs by name: `paper`, `fast` and `memory`.
+    pub const BUILTIN: &'static [&'static str] = &["paper", "fast", "memory"];
 
     /// The built-in config called `name`, if there is one.
     pub fn builtin(name: &str) -> Option<Self> {
         match name {
             "paper" => Some(Self::paper()),
             "fast" => Some(Self::fast()),
+            "memory" => Some(Self::memory()),
             _ => None,
         }
     }

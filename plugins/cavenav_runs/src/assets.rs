@@ -7,7 +7,10 @@ use cavenav_core::Preset;
 use std::path::Path;
 
 /// Built-in presets, by name.
-pub const PRESETS: &[(&str, &str)] = &[("paper", include_str!("../../../assets/presets/paper.toml"))];
+pub const PRESETS: &[(&str, &str)] = &[
+    ("paper", include_str!("../../../assets/presets/paper.toml")),
+    ("odometry-noise", include_str!("../../../assets/presets/odometry-noise.toml")),
+];
 
 /// Built-in fixed maps, by name.
 pub const MAPS: &[(&str, &str)] = &[

@@ -64,6 +64,51 @@ pub struct CollectSpec {
     pub noise: f32,
     /// Dataset directory: created, or continued when it holds a dataset of the same schema.
     pub out: PathBuf,
+    /// Who labels the frames when they are labelled (a policy drives, or noise): the paper's
+    /// expert, or the exploring expert (which then also gives the dataset its map memory).
+    #[serde(skip_serializing_if = "Teacher::is_expert")]
+    pub teacher: Teacher,
+}
+
+/// Who labels a recording's frames (DAgger, noisy demonstrations).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Teacher {
+    /// The scripted expert, the paper's teacher.
+    #[default]
+    Expert,
+    /// The exploring expert, on the agent's map memory.
+    Explorer,
+}
+
+impl Teacher {
+    pub(crate) fn is_expert(&self) -> bool {
+        *self == Teacher::Expert
+    }
+
+    /// Its name in messages and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Teacher::Expert => "expert",
+            Teacher::Explorer => "exploring expert",
+        }
+    }
+
+    /// The driver that demonstrates for it.
+    pub fn driver(self) -> DriverChoice {
+        match self {
+            Teacher::Expert => DriverChoice::Expert,
+            Teacher::Explorer => DriverChoice::Explorer,
+        }
+    }
+
+    /// Its labelling plugin.
+    fn add_to(self, app: &mut App) {
+        match self {
+            Teacher::Expert => app.add_plugins(ExpertLabelsPlugin),
+            Teacher::Explorer => app.add_plugins(cavenav_memory::ExplorerLabelsPlugin),
+        };
+    }
 }
 
 impl Default for CollectSpec {
@@ -80,6 +125,7 @@ impl Default for CollectSpec {
             sensors: None,
             noise: 0.0,
             out: PathBuf::from("data"),
+            teacher: Teacher::Expert,
         }
     }
 }
@@ -199,13 +245,27 @@ fn collect_suite(
     progress: &dyn Progress,
 ) -> Result<SuiteCollected> {
     let run_preset = suite_preset(&suite, preset);
-    let features = match extend {
-        None => ObservationFeatures::builtin(&run_preset),
-        Some(extend) => crate::eval::features_of(&run_preset, extend),
-    };
-    let mut info = DatasetInfo::from_features(&run_preset, &features);
+    // The features of the App the run builds: the driver's plugins (the explorer's memory) and
+    // the caller's.
     let noise = (spec.noise > 0.0).then_some(DemoNoise { rate: spec.noise, window: NOISE_WINDOW });
     let labelled = policy.is_some() || noise.is_some();
+    let explorer = spec.driver == crate::DriverChoice::Explorer || (labelled && spec.teacher == Teacher::Explorer);
+    let features = match extend {
+        None if !explorer && policy.is_none_or(|p| !p.reads_memory()) => ObservationFeatures::builtin(&run_preset),
+        extend => crate::eval::features_of(&run_preset, &|app: &mut App| {
+            spec.driver.add_to(app);
+            if let Some(extend) = extend {
+                extend(app);
+            }
+            if let Some(policy) = policy {
+                policy.add_memory_to(app);
+            }
+            if labelled && spec.teacher == Teacher::Explorer {
+                app.add_plugins(cavenav_memory::ExplorerLabelsPlugin);
+            }
+        }),
+    };
+    let mut info = DatasetInfo::from_features(&run_preset, &features);
     if labelled {
         info = info.with_expert_labels();
     }
@@ -238,7 +298,7 @@ fn collect_suite(
             app.add_plugins(DemoNoisePlugin(noise));
         }
         if labelled {
-            app.add_plugins(ExpertLabelsPlugin);
+            spec.teacher.add_to(app);
         }
         app.add_plugins(plugin);
     })

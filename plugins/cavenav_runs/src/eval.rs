@@ -61,7 +61,18 @@ pub(crate) struct Policy {
 
 impl Policy {
     /// Adds the model, the policy driver and (when asked for) the contact guard under it.
+    /// Whether the network reads the map memory.
+    pub(crate) fn reads_memory(&self) -> bool {
+        reads_memory(self.model.net())
+    }
+
+    /// Adds the map memory when the network reads it.
+    pub(crate) fn add_memory_to(&self, app: &mut App) {
+        add_memory(app, self.reads_memory());
+    }
+
     pub(crate) fn add_to(&self, app: &mut App) {
+        self.add_memory_to(app);
         app.insert_resource(self.model.clone());
         app.add_plugins(self.plugin.clone());
         if self.contact_guard {
@@ -260,13 +271,35 @@ pub(crate) fn load_model(
     let checkpoint = Checkpoint::load(path).context("cannot load the model checkpoint")?;
     let net = checkpoint.net;
     let summary = format!("`{}`, {} parameters", net.config().name, net.num_params());
+    // A network that reads the map memory gets the memory plugin in its Apps.
+    let reads_memory = reads_memory(&net);
     let model = match extend {
-        None => PolicyModel::new(net, preset),
-        Some(extend) => PolicyModel::for_features(net, &features_of(preset, extend), preset),
+        None if !reads_memory => PolicyModel::new(net, preset),
+        extend => {
+            let with_memory = |app: &mut App| {
+                add_memory(app, reads_memory);
+                if let Some(extend) = extend {
+                    extend(app);
+                }
+            };
+            PolicyModel::for_features(net, &features_of(preset, &with_memory), preset)
+        }
     };
     let model = model.with_context(|| format!("model {}", path.display()))?;
     progress.note(&format!("policy: {} ({summary})", path.display()));
     Ok(model)
+}
+
+/// Whether a network reads the map memory's feature.
+fn reads_memory(net: &cavenav_policy::PolicyNet) -> bool {
+    net.inputs().specs().iter().any(|spec| spec.name == cavenav_memory::FEATURE)
+}
+
+/// Adds the map memory to an App when `memory` (a network reads it).
+fn add_memory(app: &mut App, memory: bool) {
+    if memory && !app.is_plugin_added::<cavenav_memory::MemoryPlugin>() {
+        app.add_plugins(cavenav_memory::MemoryPlugin);
+    }
 }
 
 /// The observation features of an App with `preset` that `extend` adds plugins to: the

@@ -19,7 +19,7 @@ pub mod suites;
 pub mod train;
 
 pub use bench::{bench, BenchDriver, BenchReport, BenchSpec};
-pub use collect::{collect, collect_with, CollectReport, CollectSpec, DEFAULT_COLLECT_SEED};
+pub use collect::{collect, collect_with, CollectReport, CollectSpec, Teacher, DEFAULT_COLLECT_SEED};
 pub use envs::{EnvState, Envs, EpisodeChoice, FeatureOut, Rewards};
 pub use error::{Context, Error, Result};
 pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};

@@ -31,7 +31,7 @@ use cavenav_core::{EpisodeEnded, Outcome, Progress};
 use cavenav_train::{FrameCache, LrSchedule};
 
 use crate::background::Background;
-use crate::collect::{check_noise, CollectSpec, DEFAULT_COLLECT_SEED};
+use crate::collect::{check_noise, CollectSpec, Teacher, DEFAULT_COLLECT_SEED};
 use crate::error::{ensure, io, Error};
 use crate::eval::{evaluate, DriverChoice, EvalSpec, Reflexes};
 use crate::report::{comparison_markdown, write_atomic, EvalReport, SuiteReport};
@@ -43,7 +43,7 @@ use crate::{Context, Result};
 pub const VALIDATION_SEED: u64 = 2000;
 
 /// The drivers of the report, in table order.
-const DRIVERS: [&str; 4] = ["expert", "oracle", "bc", "dagger"];
+const DRIVERS: [&str; 5] = ["expert", "oracle", "explorer", "bc", "dagger"];
 
 /// Version of `report.json`'s layout.
 ///
@@ -120,6 +120,11 @@ pub struct PipelineSpec {
     pub demos: Counts,
     /// Exploration noise of the expert's demonstrations ([`CollectSpec::noise`]).
     pub noise: f32,
+    /// Who demonstrates and labels DAgger's rollouts: the paper's expert, or the exploring
+    /// expert on the map memory (then evaluated beside the others; give it a network that reads
+    /// the memory, `--model-config memory`).
+    #[serde(skip_serializing_if = "Teacher::is_expert")]
+    pub teacher: Teacher,
     /// Network: `fast` (stride-2 convolutions, previous action as input), `paper` (the
     /// authors' network: about 13x slower), or a ModelConfig file.
     pub model_config: String,
@@ -168,6 +173,7 @@ impl Default for PipelineSpec {
             out: PathBuf::from("runs/pipeline"),
             demos: counts("random=200,caves=50,approach=300"),
             noise: 0.2,
+            teacher: Teacher::Expert,
             model_config: "fast".into(),
             epochs: 5,
             batch: 32,
@@ -263,10 +269,14 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
     // The teachers need nothing that training makes: they are evaluated on the cores that the
     // stages before the evaluation leave idle, and so is BC while DAgger trains.
     let mut background = Background::default();
-    background.start(vec![
+    let mut teachers = vec![
         ("expert", eval_spec(spec, DriverChoice::Expert, None)),
         ("oracle", eval_spec(spec, DriverChoice::Oracle, None)),
-    ])?;
+    ];
+    if spec.teacher == Teacher::Explorer {
+        teachers.push(("explorer", eval_spec(spec, DriverChoice::Explorer, None)));
+    }
+    background.start(teachers)?;
     progress.note("evaluating the expert and the oracle in the background");
     let mut stage = 0;
     // Each stage starts by collecting the background evaluations that have ended (an error
@@ -278,10 +288,10 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
         Ok(())
     };
 
-    header(format!("expert demonstrations ({}), noise {}", spec.demos, spec.noise), &mut background)?;
+    header(format!("{} demonstrations ({}), noise {}", spec.teacher.name(), spec.demos, spec.noise), &mut background)?;
+    let teacher = spec.teacher.driver();
     for (suite, episodes) in &spec.demos.0 {
-        let collect =
-            collect_spec(spec, suite, *episodes, DriverChoice::Expert, None, DEFAULT_COLLECT_SEED, &layout.demos);
+        let collect = collect_spec(spec, suite, *episodes, teacher, None, DEFAULT_COLLECT_SEED, &layout.demos);
         crate::collect(&collect, progress)?;
     }
 
@@ -311,8 +321,9 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
     for round in 1..=spec.dagger_rounds {
         header(
             format!(
-                "DAgger round {round}/{}: policy rollouts ({}) labelled by the expert, {} epoch(s) of {} (demonstrations and rollouts)",
+                "DAgger round {round}/{}: policy rollouts ({}) labelled by the {}, {} epoch(s) of {} (demonstrations and rollouts)",
                 spec.dagger_rounds,
+                spec.teacher.name(),
                 spec.rollouts,
                 spec.dagger_epochs,
                 samples_text(spec.dagger_samples)
@@ -572,8 +583,9 @@ fn collect_spec(
         seed,
         preset: spec.preset.clone(),
         sensors: spec.sensors,
-        noise: if driver == DriverChoice::Expert { spec.noise } else { 0.0 },
+        noise: if driver == DriverChoice::Policy { 0.0 } else { spec.noise },
         out: out.to_path_buf(),
+        teacher: spec.teacher,
     }
 }
 
@@ -634,6 +646,12 @@ fn write_reports(report: &PipelineReport) -> Result<()> {
         args.episodes,
         args.seed,
     ));
+    if args.teacher == Teacher::Explorer {
+        md.push_str(
+            "Teacher: the exploring expert (driver `explorer`, frontier exploration on the map memory), \
+             in the demonstrations and as DAgger's labeller.\n\n",
+        );
+    }
     md.push_str(&report.comparison());
     md.push_str(&comparison_with_teachers(reports));
     md.push_str(&selection.markdown());
