@@ -127,7 +127,7 @@ impl Envs {
         app.insert_resource(Half::Sense);
         let acting = |half: Res<Half>| *half == Half::Act;
         let sensing = |half: Res<Half>| *half == Half::Sense;
-        app.configure_sets(SimTick, (TickSystems::Sense, TickSystems::Label).run_if(sensing));
+        app.configure_sets(SimTick, (TickSystems::Sense, TickSystems::Remember, TickSystems::Label).run_if(sensing));
         app.configure_sets(
             SimTick,
             (
