@@ -104,6 +104,9 @@ impl Plugin for ExplorerPlugin {
     }
 }
 
+/// The agents [`decide_explorer`] reads and writes.
+type ExplorerItem<'a> = (&'a InEnv, &'a MapMemory, &'a Lidar, &'a Camera, &'a mut Explorer, &'a mut Action);
+
 /// Writes the [`Action`] of every agent the exploring expert drives whose episode is running,
 /// in parallel (each from its own memory and readings: the output does not depend on the
 /// thread count).
@@ -111,10 +114,7 @@ pub fn decide_explorer(
     preset: Res<Preset>,
     config: Res<OracleConfig>,
     episodes: Query<&Episode>,
-    mut agents: Query<
-        (&InEnv, &MapMemory, &Lidar, &Camera, &mut Explorer, &mut Action),
-        (With<Agent>, With<ExplorerDriven>),
-    >,
+    mut agents: Query<ExplorerItem, (With<Agent>, With<ExplorerDriven>)>,
 ) {
     let (preset, config) = (&*preset, &*config);
     let mut jobs: Vec<_> = agents

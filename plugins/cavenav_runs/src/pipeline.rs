@@ -277,7 +277,11 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
         teachers.push(("explorer", eval_spec(spec, DriverChoice::Explorer, None)));
     }
     background.start(teachers)?;
-    progress.note("evaluating the expert and the oracle in the background");
+    progress.note(if spec.teacher == Teacher::Explorer {
+        "evaluating the expert, the oracle and the exploring expert in the background"
+    } else {
+        "evaluating the expert and the oracle in the background"
+    });
     let mut stage = 0;
     // Each stage starts by collecting the background evaluations that have ended (an error
     // in one stops the run there).
