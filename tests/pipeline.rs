@@ -149,3 +149,50 @@ fn the_pipeline_removes_only_its_own_datasets() {
     assert!(pipeline(&bad, &Silent).unwrap_err().to_string().contains("moon"));
     assert!(!unchecked.exists(), "nothing was written");
 }
+
+#[test]
+fn leave_one_out_trains_without_each_family_and_tests_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("tiny-memory.toml");
+    std::fs::write(
+        &model,
+        "name = \"tiny-memory\"\ninputs = [\"memory\", \"lidar\"]\nimage_height = 32\nimage_width = 32\n\
+         image_channels = 4\nconv_filters = [2]\nconv_stride = 4\nlidar_widths = [8]\nhead_widths = [8]\n",
+    )
+    .unwrap();
+    let spec = cavenav_runs::LofoSpec {
+        families: vec!["pinches".into(), "ramps".into()],
+        demos: 1,
+        rollouts: 1,
+        pipeline: PipelineSpec {
+            out: dir.path().join("lofo"),
+            teacher: cavenav_runs::Teacher::Explorer,
+            model_config: model.display().to_string(),
+            dagger_rounds: 1,
+            epochs: 1,
+            episodes: 2,
+            envs: 2,
+            ..PipelineSpec::default()
+        },
+    };
+    let report = cavenav_runs::lofo(&spec, &Silent).unwrap();
+    let left_out: Vec<&str> = report.folds.iter().map(|f| f.left_out.as_str()).collect();
+    assert_eq!(left_out, ["pinches", "ramps"]);
+    for fold in &report.folds {
+        let names: Vec<&str> = fold.drivers.iter().map(|d| d.name.as_str()).collect();
+        assert_eq!(names, ["expert", "oracle", "explorer", "bc", "dagger"]);
+        assert!(fold.drivers.iter().all(|d| d.report.suites.len() == 1 && d.report.suites[0].summary.name == fold.left_out));
+    }
+    // Each fold trained on the other family only.
+    let fold: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("lofo/pinches/report.json")).unwrap()).unwrap();
+    assert_eq!(fold["settings"]["demos"], "ramps=1");
+    assert_eq!(fold["settings"]["teacher"], "explorer");
+    let md = std::fs::read_to_string(dir.path().join("lofo/report.md")).unwrap();
+    assert!(md.contains("| left out | DAgger") && md.contains("| pinches |") && md.contains("| ramps |"), "{md}");
+    // A family twice, or one alone, is refused before any work.
+    let twice = cavenav_runs::LofoSpec { families: vec!["ramps".into(), "ramps".into()], ..spec.clone() };
+    assert!(cavenav_runs::lofo(&twice, &Silent).unwrap_err().to_string().contains("twice"));
+    let alone = cavenav_runs::LofoSpec { families: vec!["ramps".into()], ..spec };
+    assert!(cavenav_runs::lofo(&alone, &Silent).unwrap_err().to_string().contains("at least two"));
+}

@@ -6,6 +6,7 @@ mod collect;
 mod eval;
 mod flags;
 mod map;
+mod lofo;
 mod pipeline;
 mod render;
 mod report;
@@ -52,6 +53,9 @@ pub enum Command {
     /// The whole method: expert demonstrations, behaviour cloning, DAgger, and the evaluation
     /// of the expert, the oracle and both policies (the paper's Table 2) into one report.
     Pipeline(pipeline::PipelineArgs),
+    /// Leave one family out: for each map family, the pipeline trained on the others and
+    /// evaluated on it, beside its teacher and the oracle, in one table.
+    Lofo(lofo::LofoArgs),
     /// Teach by driving: a live window (keyboard, gamepad) with the paper's five controls, or headless.
     Teleop(teleop::TeleopArgs),
 }
@@ -99,6 +103,7 @@ fn run_command(command: Command) -> Result<()> {
         Command::Train(args) => train::run(args),
         Command::Report(args) => report::run(args),
         Command::Pipeline(args) => pipeline::run(args),
+        Command::Lofo(args) => lofo::run(args),
         Command::Teleop(args) => teleop::run(args),
     }
 }

@@ -8,6 +8,7 @@ pub mod draw;
 pub mod envs;
 mod error;
 pub mod eval;
+pub mod lofo;
 pub mod pipeline;
 #[cfg(feature = "plots")]
 pub mod plot;
@@ -23,6 +24,7 @@ pub use collect::{collect, collect_with, CollectReport, CollectSpec, Teacher, DE
 pub use envs::{EnvState, Envs, EpisodeChoice, FeatureOut, Rewards};
 pub use error::{Context, Error, Result};
 pub use eval::{evaluate, evaluate_with, DriverChoice, EvalSpec, Reflexes};
+pub use lofo::{lofo, LofoReport, LofoSpec};
 pub use pipeline::{pipeline, Counts, PipelineReport, PipelineSpec};
 pub use render::{render, RenderReport, RenderSpec};
 pub use report::{EvalReport, Shard, SuiteReport};
