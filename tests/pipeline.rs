@@ -181,7 +181,10 @@ fn leave_one_out_trains_without_each_family_and_tests_on_it() {
     for fold in &report.folds {
         let names: Vec<&str> = fold.drivers.iter().map(|d| d.name.as_str()).collect();
         assert_eq!(names, ["expert", "oracle", "explorer", "bc", "dagger"]);
-        assert!(fold.drivers.iter().all(|d| d.report.suites.len() == 1 && d.report.suites[0].summary.name == fold.left_out));
+        assert!(fold
+            .drivers
+            .iter()
+            .all(|d| d.report.suites.len() == 1 && d.report.suites[0].summary.name == fold.left_out));
     }
     // Each fold trained on the other family only.
     let fold: serde_json::Value =

@@ -65,6 +65,11 @@ pub struct Explorer {
     planned_at: u32,
     revision: u64,
     scratch: Perception,
+    /// Cells (memory frame) where the contact test found a wall the plan ran into: walls on
+    /// every later plan of the episode (the memory drifted, or missed a wall between rays).
+    blocked: Vec<IVec2>,
+    /// The contact test refused the plan's step: plan again next tick.
+    refused: bool,
 }
 
 impl Explorer {
@@ -149,16 +154,42 @@ pub fn explorer_action(
     let new_goal = goal.is_some_and(|g| state.target != Some(Target::Goal(g)));
     let stale = grid.revision() != state.revision && step >= state.planned_at + preset.explorer.replan_every;
     let at_goal = finished && matches!(state.target, Some(Target::Goal(_))) && state.plan.is_some();
-    if (finished && !at_goal) || new_goal || stale {
+    if (finished && !at_goal) || new_goal || stale || state.refused {
         replan(grid, memory, state, preset, config);
         state.revision = grid.revision();
         state.planned_at = step;
+        state.refused = false;
     }
     let action = match &mut state.plan {
         Some(plan) => oracle_action(plan, &memory.pose, &preset.agent),
         None => Action::Left,
     };
-    contact_test(action, lidar, camera, preset, &mut state.scratch, 0.0)
+    let tested = contact_test(action, lidar, camera, preset, &mut state.scratch, 0.0);
+    if action == Action::Forward && tested != Action::Forward {
+        remember_blocker(memory, state, preset);
+    }
+    tested
+}
+
+/// After the contact test refused a forward step: the wall points in the body's way (this
+/// tick's readings, in the agent's frame) become blocked cells for the episode's later plans,
+/// and the next tick plans again.
+fn remember_blocker(memory: &MapMemory, state: &mut Explorer, preset: &Preset) {
+    let radius = preset.agent.radius;
+    let reach = radius + 2.0 * preset.agent.forward_step;
+    let pose = &memory.pose;
+    let (forward, right) = (pose.forward(), pose.forward().perp());
+    for w in &state.scratch.walls {
+        if w.x > 0.0 && w.x < reach && w.y.abs() < radius {
+            // A little beyond the face, into the wall's cell.
+            let at = pose.position + forward * w.x + right * w.y;
+            let cell = (at + (at - pose.position).normalize_or_zero() * 0.05).floor().as_ivec2();
+            if !state.blocked.contains(&cell) {
+                state.blocked.push(cell);
+            }
+        }
+    }
+    state.refused = true;
 }
 
 /// Plans anew: to the remembered goal, else to the best frontier (module documentation).
@@ -178,7 +209,15 @@ fn replan(grid: &OccupancyGrid, memory: &MapMemory, state: &mut Explorer, preset
             }
         }
     }
+    for cell in &state.blocked {
+        if cell.cmpge(lo).all() && cell.cmple(hi).all() && Some(*cell) != goal {
+            let local = (*cell - lo).as_uvec2();
+            map.set(local.x, local.y, Cell::Wall);
+        }
+    }
     let start = memory.pose.position - lo.as_vec2();
+    // The body stands here, so no wall overlaps it: a remembered one is odometry's drift.
+    clear_footprint(&mut map, start, preset.agent.radius);
     let shift = lo.as_vec2();
     let plan_to = |map: &mut CaveMap, cell: IVec2| {
         map.set_goal((cell - lo).as_uvec2());
@@ -216,6 +255,19 @@ fn replan(grid: &OccupancyGrid, memory: &MapMemory, state: &mut Explorer, preset
     }
     state.plan = None;
     state.target = None;
+}
+
+/// Turns the walls of `map` that overlap the disk of `radius` round `centre` into floor.
+fn clear_footprint(map: &mut CaveMap, centre: Vec2, radius: f32) {
+    let (lo, hi) = ((centre - radius).floor().as_ivec2(), (centre + radius).floor().as_ivec2());
+    for y in lo.y.max(0)..=hi.y.min(map.height() as i32 - 1) {
+        for x in lo.x.max(0)..=hi.x.min(map.width() as i32 - 1) {
+            let nearest = centre.clamp(Vec2::new(x as f32, y as f32), Vec2::new(x as f32 + 1.0, y as f32 + 1.0));
+            if map.get(x, y) == Cell::Wall && nearest.distance_squared(centre) < radius * radius {
+                map.set(x as u32, y as u32, Cell::Free);
+            }
+        }
+    }
 }
 
 /// Dijkstra costs of a straight and a diagonal step.

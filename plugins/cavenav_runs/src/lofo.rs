@@ -110,15 +110,17 @@ pub fn lofo(spec: &LofoSpec, progress: &dyn Progress) -> Result<LofoReport> {
     spec.check()?;
     let mut folds = Vec::with_capacity(spec.families.len());
     for (i, family) in spec.families.iter().enumerate() {
-        progress.note(&format!("\n=== fold {}/{}: trained without `{family}`, evaluated on it", i + 1, spec.families.len()));
+        progress.note(&format!(
+            "\n=== fold {}/{}: trained without `{family}`, evaluated on it",
+            i + 1,
+            spec.families.len()
+        ));
         let report = pipeline(&spec.fold(family)?, progress)?;
         folds.push(Fold { left_out: family.clone(), drivers: report.drivers });
     }
     let report = LofoReport { schema: LOFO_SCHEMA, settings: spec.clone(), folds };
-    std::fs::create_dir_all(&spec.pipeline.out).map_err(crate::error::io(format!(
-        "cannot create {}",
-        spec.pipeline.out.display()
-    )))?;
+    std::fs::create_dir_all(&spec.pipeline.out)
+        .map_err(crate::error::io(format!("cannot create {}", spec.pipeline.out.display())))?;
     let mut json = serde_json::to_string_pretty(&report)?;
     json.push('\n');
     write_atomic(&spec.pipeline.out.join("report.json"), json.as_bytes())?;
@@ -160,7 +162,8 @@ impl LofoReport {
             let suite = |name: &str| -> Option<&SuiteReport> {
                 fold.drivers.iter().find(|d| d.name == name).and_then(|d| d.report.suites.first())
             };
-            let rate = |name: &str| suite(name).map_or("-".to_string(), |s| format!("{:.1}%", 100.0 * s.summary.success_rate));
+            let rate =
+                |name: &str| suite(name).map_or("-".to_string(), |s| format!("{:.1}%", 100.0 * s.summary.success_rate));
             let (dagger, taught) = (suite("dagger"), suite(teacher));
             let (ci, steps) = dagger.map_or(("-".into(), "-".into()), |d| {
                 let [lo, hi] = d.summary.ci95;

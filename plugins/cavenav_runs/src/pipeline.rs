@@ -327,8 +327,8 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
             format!(
                 "DAgger round {round}/{}: policy rollouts ({}) labelled by the {}, {} epoch(s) of {} (demonstrations and rollouts)",
                 spec.dagger_rounds,
-                spec.teacher.name(),
                 spec.rollouts,
+                spec.teacher.name(),
                 spec.dagger_epochs,
                 samples_text(spec.dagger_samples)
             ),
@@ -381,7 +381,8 @@ pub fn pipeline(spec: &PipelineSpec, progress: &dyn Progress) -> Result<Pipeline
 
     header(
         format!(
-            "evaluation: expert, oracle, BC, DAgger on {}, {} episodes each (seed {})",
+            "evaluation: expert, oracle, {}BC, DAgger on {}, {} episodes each (seed {})",
+            if spec.teacher == Teacher::Explorer { "exploring expert, " } else { "" },
             spec.suites.join(","),
             spec.episodes,
             spec.seed
@@ -632,9 +633,10 @@ fn write_reports(report: &PipelineReport) -> Result<()> {
         }
     };
     md.push_str(&format!(
-        "Training: expert demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
+        "Training: {} demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
          {} BC epochs (batch {}, lr {}{schedule}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) of {} at lr {} each). \
          Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).{reflexes}\n\n",
+        if args.teacher == Teacher::Explorer { "exploring-expert" } else { "expert" },
         args.demos,
         DEFAULT_COLLECT_SEED,
         args.noise,
