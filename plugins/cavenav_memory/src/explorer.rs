@@ -125,8 +125,7 @@ pub fn decide_explorer(
     let mut jobs: Vec<_> = agents
         .iter_mut()
         .filter_map(|(in_env, memory, lidar, camera, explorer, action)| {
-            let episode = episodes.get(in_env.0).ok()?;
-            (episode.status == EpisodeStatus::Running).then_some((episode, memory, lidar, camera, explorer, action))
+            Some((running(&episodes, in_env)?, memory, lidar, camera, explorer, action))
         })
         .collect();
     jobs.par_iter_mut().for_each(|(episode, memory, lidar, camera, explorer, action)| {
@@ -135,6 +134,11 @@ pub fn decide_explorer(
         let chosen = explorer_action(memory, explorer, lidar, camera, preset, config, episode.steps);
         action.set_if_neq(chosen);
     });
+}
+
+/// The episode of an agent's environment, when it is running.
+pub(crate) fn running<'a>(episodes: &'a Query<&Episode>, in_env: &InEnv) -> Option<&'a Episode> {
+    episodes.get(in_env.0).ok().filter(|e| e.status == EpisodeStatus::Running)
 }
 
 /// The exploring expert's action at tick `step` of the episode, from the agent's memory and

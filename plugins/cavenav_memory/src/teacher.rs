@@ -3,10 +3,11 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use cavenav_core::{Agent, Camera, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, Preset, SimTick, TickSystems};
+use cavenav_core::{Agent, Camera, Episode, ExpertLabel, InEnv, Lidar, Preset, SimTick, TickSystems};
 use cavenav_drivers::OracleConfig;
 use rayon::prelude::*;
 
+use crate::explorer::running;
 use crate::{explorer_action, Explorer, MapMemory, MemoryPlugin};
 
 /// The exploring expert's own state while it labels (its plan and target), apart from the
@@ -53,8 +54,7 @@ pub fn label_explorer(
     let mut jobs: Vec<_> = agents
         .iter_mut()
         .filter_map(|(in_env, memory, lidar, camera, teacher, label)| {
-            let episode = episodes.get(in_env.0).ok()?;
-            (episode.status == EpisodeStatus::Running).then_some((episode, memory, lidar, camera, teacher, label))
+            Some((running(&episodes, in_env)?, memory, lidar, camera, teacher, label))
         })
         .collect();
     jobs.par_iter_mut().for_each(|(episode, memory, lidar, camera, teacher, label)| {
