@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use cavenav_core::{EpisodeEnded, ObservationFeatures, Outcome, Progress};
+use cavenav_core::{EpisodeEnded, Outcome, Progress};
 use cavenav_drivers::{DemoNoise, DemoNoisePlugin, ExpertLabelsPlugin};
 use cavenav_recorder::{DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, RecorderSummary};
 
@@ -245,26 +245,24 @@ fn collect_suite(
     progress: &dyn Progress,
 ) -> Result<SuiteCollected> {
     let run_preset = suite_preset(&suite, preset);
-    // The features of the App the run builds: the driver's plugins (the explorer's memory) and
-    // the caller's.
     let noise = (spec.noise > 0.0).then_some(DemoNoise { rate: spec.noise, window: NOISE_WINDOW });
     let labelled = policy.is_some() || noise.is_some();
-    let explorer = spec.driver == crate::DriverChoice::Explorer || (labelled && spec.teacher == Teacher::Explorer);
-    let features = match extend {
-        None if !explorer && policy.is_none_or(|p| !p.reads_memory()) => ObservationFeatures::builtin(&run_preset),
-        extend => crate::eval::features_of(&run_preset, &|app: &mut App| {
-            spec.driver.add_to(app);
-            if let Some(extend) = extend {
-                extend(app);
-            }
-            if let Some(policy) = policy {
-                policy.add_memory_to(app);
-            }
-            if labelled && spec.teacher == Teacher::Explorer {
-                app.add_plugins(cavenav_memory::ExplorerLabelsPlugin);
-            }
-        }),
+    // The plugins that decide what is recorded: the driver's (the explorer's memory), the
+    // caller's, the memory a network reads, the teacher's labels. The run's App gets the same,
+    // so the dataset's features are the App's.
+    let recorded = |app: &mut App| {
+        spec.driver.add_to(app);
+        if let Some(extend) = extend {
+            extend(app);
+        }
+        if let Some(policy) = policy {
+            policy.add_memory_to(app);
+        }
+        if labelled {
+            spec.teacher.add_to(app);
+        }
     };
+    let features = crate::eval::features_of(&run_preset, &recorded);
     let mut info = DatasetInfo::from_features(&run_preset, &features);
     if labelled {
         info = info.with_expert_labels();
@@ -287,18 +285,12 @@ fn collect_suite(
     let backend = sensors::resolve(spec.sensors, preset);
     let mut run = EvalRun::with_plugins(run_spec, |app| {
         sensors::add(app, backend);
-        spec.driver.add_to(app);
-        if let Some(extend) = extend {
-            extend(app);
-        }
+        recorded(app);
         if let Some(policy) = policy {
             policy.add_to(app);
         }
         if let Some(noise) = noise {
             app.add_plugins(DemoNoisePlugin(noise));
-        }
-        if labelled {
-            spec.teacher.add_to(app);
         }
         app.add_plugins(plugin);
     })

@@ -60,7 +60,6 @@ pub(crate) struct Policy {
 }
 
 impl Policy {
-    /// Adds the model, the policy driver and (when asked for) the contact guard under it.
     /// Whether the network reads the map memory.
     pub(crate) fn reads_memory(&self) -> bool {
         reads_memory(self.model.net())
@@ -71,6 +70,8 @@ impl Policy {
         add_memory(app, self.reads_memory());
     }
 
+    /// Adds the model, the policy driver, the memory when the network reads it and (when
+    /// asked for) the contact guard under it.
     pub(crate) fn add_to(&self, app: &mut App) {
         self.add_memory_to(app);
         app.insert_resource(self.model.clone());

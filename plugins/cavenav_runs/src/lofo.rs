@@ -130,18 +130,11 @@ pub fn lofo(spec: &LofoSpec, progress: &dyn Progress) -> Result<LofoReport> {
 }
 
 impl LofoReport {
-    /// The name of the fold's teacher's evaluation.
-    fn teacher(&self) -> &'static str {
-        match self.settings.pipeline.teacher {
-            Teacher::Expert => "expert",
-            Teacher::Explorer => "explorer",
-        }
-    }
-
     /// The table: one row per family left out.
     pub fn markdown(&self) -> String {
         let s = &self.settings;
-        let teacher = self.teacher();
+        // The name of the teacher's evaluation in each fold: its driver's.
+        let teacher = s.pipeline.teacher.driver().name();
         let mut md = String::from("# cavenav: leave one family out\n\n");
         md.push_str(&format!(
             "Each row: the pipeline (teacher `{teacher}`, model `{}`, {} BC epochs, {} DAgger rounds) trained on \

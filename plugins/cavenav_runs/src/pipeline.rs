@@ -636,7 +636,7 @@ fn write_reports(report: &PipelineReport) -> Result<()> {
         "Training: {} demonstrations `{}` (episodes per suite, seed {}, noise {}), model `{}`, \
          {} BC epochs (batch {}, lr {}{schedule}), {} DAgger rounds of policy rollouts `{}` ({} epoch(s) of {} at lr {} each). \
          Evaluation: {} episodes per suite, seed {} (episodes no training stage saw).{reflexes}\n\n",
-        if args.teacher == Teacher::Explorer { "exploring-expert" } else { "expert" },
+        args.teacher.name(),
         args.demos,
         DEFAULT_COLLECT_SEED,
         args.noise,
