@@ -10,7 +10,9 @@ actions handed in before each tick, sensors on the CPU). VectorCaveEnv is also t
 info["expert_action"], beside `cavenav bench --driver expert`, the episodes the expert drives:
 random actions crash within a few hundred steps, so far more episodes start (a map made, a
 physics world built) than when the expert drives. The Python environments also label every
-state with the expert's action (for info), which the external bench does not.
+state with the expert's action (for info) unless built with expert_labels=False, which
+random actions are timed with beside the external bench (it labels nothing); the labelled
+figure is printed too.
 Every figure is agent-steps per second of wall time on this machine. Needs: the cavenav
 package (pip install ./plugins/cavenav_py).
 """
@@ -26,7 +28,7 @@ import cavenav
 
 
 def time_single(suite, seconds):
-    env = cavenav.CaveEnv(suite=suite)
+    env = cavenav.CaveEnv(suite=suite, expert_labels=False)
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 3, 1_000_000).tolist()
     steps, start = 0, time.perf_counter()
@@ -39,8 +41,8 @@ def time_single(suite, seconds):
     return steps / (time.perf_counter() - start)
 
 
-def time_vector(n, suite, seconds):
-    envs = cavenav.VectorCaveEnv(num_envs=n, suite=suite)
+def time_vector(n, suite, seconds, labels=False):
+    envs = cavenav.VectorCaveEnv(num_envs=n, suite=suite, expert_labels=labels)
     envs.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 3, (64, n))
     for a in actions[:4]:
@@ -87,13 +89,21 @@ def main():
     rust_one = best(lambda: rust(1))
     single = best(lambda: time_single(args.suite, args.seconds))
     print(f"CaveEnv (1 env, a Python call per step): {single:>10,.0f} steps/s; bench --driver external, 1 env: {rust_one:,.0f}")
-    print(f"{'N':>6} {'bench external':>14} {'VectorCaveEnv':>14} {'ratio':>6} {'bench expert':>14} {'(expert acts)':>14} {'ratio':>6}")
+    print("random actions: VectorCaveEnv without and with expert labels; the expert acting: info['expert_action']")
+    print(
+        f"{'N':>6} {'bench external':>14} {'VectorCaveEnv':>14} {'ratio':>6} {'(labelled)':>11}"
+        f" {'bench expert':>13} {'(expert acts)':>14} {'ratio':>6}"
+    )
     for n in counts:
         r = best(lambda: rust(n))
         vec = best(lambda: time_vector(n, args.suite, args.seconds))
+        labelled = best(lambda: time_vector(n, args.suite, args.seconds, labels=True))
         r_expert = best(lambda: rust(n, "expert"))
         expert = best(lambda: time_vector_expert(n, args.suite, args.seconds))
-        print(f"{n:>6} {r:>14,.0f} {vec:>14,.0f} {vec / r:>6.0%} {r_expert:>14,.0f} {expert:>14,.0f} {expert / r_expert:>6.0%}")
+        print(
+            f"{n:>6} {r:>14,.0f} {vec:>14,.0f} {vec / r:>6.0%} {labelled:>11,.0f}"
+            f" {r_expert:>13,.0f} {expert:>14,.0f} {expert / r_expert:>6.0%}"
+        )
 
 
 if __name__ == "__main__":

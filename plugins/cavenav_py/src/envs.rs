@@ -1,7 +1,7 @@
 //! `cavenav._cavenav.Envs`: N environments in one App, stepped with a numpy array of actions.
 //! The Gymnasium classes (`cavenav.CaveEnv`, `cavenav.VectorCaveEnv`) are built on it.
 
-use cavenav_runs::{EnvState, EpisodeChoice, Rewards};
+use cavenav_runs::{EnvOptions, EnvState, EpisodeChoice, Rewards};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -86,11 +86,11 @@ impl Envs {
     }
 
     /// The observation and state arrays: `(camera, lidar, reward, terminated, truncated,
-    /// outcome, steps, pose, expert_action, episode, episode_seed)`.
-    fn arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+    /// outcome, steps, pose, expert_action, episode, episode_seed)`; `expert_action` is None
+    /// without expert labels.
+    fn arrays<'py>(&self, py: Python<'py>, (camera, lidar): (Vec<u8>, Vec<f32>)) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.len();
         let [h, w, c] = self.inner.camera_shape();
-        let (camera, lidar) = self.inner.observations();
         let camera = PyArray1::from_vec(py, camera).reshape([n, h, w, c])?;
         let lidar = PyArray1::from_vec(py, lidar).reshape([n, self.inner.lidar_rays()])?;
         let states = self.inner.states();
@@ -101,7 +101,12 @@ impl Envs {
         let outcome = PyArray1::from_vec(py, states.iter().map(outcome_code).collect());
         let steps = PyArray1::from_vec(py, states.iter().map(|s| s.steps as i64).collect());
         let pose = PyArray1::from_vec(py, states.iter().flat_map(|s| s.pose).collect()).reshape([n, 3])?;
-        let expert = PyArray1::from_vec(py, states.iter().map(|s| s.expert_action as i64).collect());
+        let expert = match states.first().and_then(|s| s.expert_action) {
+            Some(_) => {
+                PyArray1::from_vec(py, states.iter().map(|s| s.expert_action.map_or(0, i64::from)).collect()).into_any()
+            }
+            None => py.None().into_bound(py),
+        };
         let episode = PyArray1::from_vec(py, states.iter().map(|s| s.episode).collect());
         let seed = PyArray1::from_vec(py, states.iter().map(|s| s.episode_seed).collect());
         let plugins = PyDict::new(py);
@@ -117,7 +122,7 @@ impl Envs {
                 outcome.into_any(),
                 steps.into_any(),
                 pose.into_any(),
-                expert.into_any(),
+                expert,
                 episode.into_any(),
                 seed.into_any(),
                 plugins.into_any(),
@@ -129,9 +134,8 @@ impl Envs {
 impl Envs {
     /// Environment 0 as Gymnasium's single-env values: `(obs, reward, terminated, truncated,
     /// info)`, with native Python numbers and strings (the fast path of `CaveEnv`).
-    fn single<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+    fn single<'py>(&self, py: Python<'py>, (camera, lidar): (Vec<u8>, Vec<f32>)) -> PyResult<Bound<'py, PyTuple>> {
         let [h, w, c] = self.inner.camera_shape();
-        let (camera, lidar) = self.inner.observations();
         let camera = PyArray1::from_vec(py, camera).reshape([h, w, c])?;
         let lidar = PyArray1::from_vec(py, lidar);
         let state = self.inner.states()[0];
@@ -143,7 +147,9 @@ impl Envs {
         info.set_item(intern!(py, "outcome"), cavenav_runs::envs::outcome_name(state.outcome))?;
         info.set_item(intern!(py, "steps"), state.steps)?;
         info.set_item(intern!(py, "pose"), PyArray1::from_slice(py, &state.pose))?;
-        info.set_item(intern!(py, "expert_action"), state.expert_action)?;
+        if let Some(label) = state.expert_action {
+            info.set_item(intern!(py, "expert_action"), label)?;
+        }
         info.set_item(intern!(py, "episode"), state.episode)?;
         info.set_item(intern!(py, "episode_seed"), state.episode_seed)?;
         (obs, state.reward, state.terminated, state.truncated, info).into_pyobject(py)
@@ -154,9 +160,10 @@ impl Envs {
 impl Envs {
     /// `num_envs` idle environments under `preset` (a built-in name or a TOML file), sensed
     /// by `sensors` (`cpu`, `gpu`, `auto`; None: the preset's), with the reward scheme
-    /// `reward_goal`, `reward_crash`, `reward_step`.
+    /// `reward_goal`, `reward_crash`, `reward_step`, and the expert's label of every state
+    /// unless `expert_labels` is false.
     #[new]
-    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0, plugins=Vec::new()))]
+    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0, plugins=Vec::new(), expert_labels=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -167,6 +174,7 @@ impl Envs {
         reward_crash: f32,
         reward_step: f32,
         plugins: Vec<String>,
+        expert_labels: bool,
     ) -> PyResult<Self> {
         for name in &plugins {
             if !PLUGINS.contains(&name.as_str()) {
@@ -188,14 +196,13 @@ impl Envs {
             }
         };
         let rewards = Rewards { goal: reward_goal, crash: reward_crash, step: reward_step };
+        let options = EnvOptions { sensors, rewards, expert_labels };
         let extend = move |app: &mut bevy_app::App| {
             if plugins.iter().any(|p| p == "beacon") {
                 app.add_plugins(cavenav_beacon::BeaconPlugin::default());
             }
         };
-        let inner = py
-            .detach(|| cavenav_runs::Envs::with_plugins(num_envs, preset, sensors, rewards, extend))
-            .map_err(to_py)?;
+        let inner = py.detach(|| cavenav_runs::Envs::with_plugins(num_envs, preset, options, extend)).map_err(to_py)?;
         let features = inner.plugin_features();
         Ok(Self { inner, features })
     }
@@ -248,11 +255,11 @@ impl Envs {
         episodes: Vec<u64>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let inner = &mut self.inner;
-        py.detach(|| {
+        let observed = py.detach(|| {
             let chosen = choices(inner, &slots, suite, &seeds, &episodes)?;
-            inner.reset(&chosen).map_err(to_py)
+            inner.reset_observed(&chosen).map_err(to_py)
         })?;
-        self.arrays(py)
+        self.arrays(py, observed)
     }
 
     /// Steps every environment with its action (int64 array of length N), after starting the
@@ -271,11 +278,11 @@ impl Envs {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let actions = actions.to_vec().map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
         let inner = &mut self.inner;
-        py.detach(|| {
+        let observed = py.detach(|| {
             let chosen = choices(inner, &slots, suite, &seeds, &episodes)?;
-            inner.step(&actions, &chosen).map_err(to_py)
+            inner.step_observed(&actions, &chosen).map_err(to_py)
         })?;
-        self.arrays(py)
+        self.arrays(py, observed)
     }
 
     /// Starts episode `episode` of `suite` under master seed `seed` in the only environment;
@@ -288,11 +295,11 @@ impl Envs {
         episode: u64,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let inner = &mut self.inner;
-        py.detach(|| {
+        let observed = py.detach(|| {
             let chosen = choices(inner, &[0], suite, &[seed], &[episode])?;
-            inner.reset(&chosen).map_err(to_py)
+            inner.reset_observed(&chosen).map_err(to_py)
         })?;
-        let out = self.single(py)?;
+        let out = self.single(py, observed)?;
         (out.get_item(0)?, out.get_item(4)?).into_pyobject(py)
     }
 
@@ -300,8 +307,8 @@ impl Envs {
     /// truncated, info)` (`CaveEnv.step`).
     fn step_one<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Bound<'py, PyTuple>> {
         let inner = &mut self.inner;
-        py.detach(|| inner.step(&[action], &[])).map_err(to_py)?;
-        self.single(py)
+        let observed = py.detach(|| inner.step_observed(&[action], &[])).map_err(to_py)?;
+        self.single(py, observed)
     }
 
     /// Environment `slot`'s picture: its camera beside the top-down view, `size` pixels high,

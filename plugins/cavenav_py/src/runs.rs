@@ -5,8 +5,8 @@ use pyo3::prelude::*;
 
 use crate::errors::{bad_spec, to_py};
 
-/// Parses `spec` (a JSON object of the spec's fields), runs `run` without the GIL and returns
-/// its report as JSON.
+/// Parses `spec` (a JSON object of the spec's fields), runs `run` without the GIL on a worker
+/// of rayon's pool and returns its report as JSON.
 fn run_json<S, R>(
     py: Python<'_>,
     name: &str,
@@ -18,7 +18,8 @@ where
     R: serde::Serialize + Send,
 {
     let spec: S = serde_json::from_str(spec).map_err(|e| bad_spec(name, e))?;
-    let report = py.detach(|| run(&spec)).map_err(to_py)?;
+    // On a worker of the pool, as the CLI runs it (see `cavenav_runs::on_pool`).
+    let report = py.detach(|| cavenav_runs::on_pool(|| run(&spec))).map_err(to_py)?;
     serde_json::to_string(&report).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
 }
 

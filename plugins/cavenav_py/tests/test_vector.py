@@ -83,3 +83,24 @@ def test_bad_actions_raise():
         envs.step(np.array([0.0, 1.0]))
     with pytest.raises(ValueError, match="no suite `nowhere`"):
         envs.reset(options={"suite": "nowhere"})
+
+
+def test_without_expert_labels_info_has_no_label_and_observations_are_the_same():
+    actions = np.random.default_rng(3).integers(0, 3, (40, 3))
+    def run(labels):
+        envs = cavenav.VectorCaveEnv(num_envs=3, suite="random", expert_labels=labels)
+        obs, info = envs.reset(seed=2)
+        out, infos = [obs["camera"]], [info]
+        for a in actions:
+            obs, _, _, _, info = envs.step(a)
+            out.append(obs["camera"])
+            infos.append(info)
+        return np.stack(out), infos
+    with_labels, infos = run(True)
+    without, bare = run(False)
+    assert np.array_equal(with_labels, without)
+    assert all("expert_action" in i and "_expert_action" in i for i in infos)
+    assert all("expert_action" not in i and "_expert_action" not in i for i in bare)
+    env = cavenav.CaveEnv(suite="test1", expert_labels=False)
+    _, info = env.reset(seed=0)
+    assert "expert_action" not in info and "expert_action" not in env.step(0)[4]

@@ -1,14 +1,22 @@
 //! Times `Envs` (stepped from outside with the expert's labels) against `EvalRun` ticks with
 //! the expert driving, at the same environment count: the cost of stepping from outside.
 //!
-//! `cargo run --release -p cavenav_runs --example envs_timing -- 256`
+//! `cargo run --release -p cavenav_runs --example envs_timing -- 256 [random]`: with `random`,
+//! the environments get random actions and no expert labels (compare `cavenav bench --driver
+//! external`). Runs on a worker of rayon's pool, as the CLI does.
 
 use cavenav_runs::suites::resolve_suite;
-use cavenav_runs::{EnvState, Envs, EpisodeChoice, EvalRun, Rewards, RunSpec};
+use cavenav_runs::{EnvOptions, EnvState, Envs, EpisodeChoice, EvalRun, RunSpec};
 use std::time::Instant;
 
 fn main() -> cavenav_runs::Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new().build().map_err(|e| cavenav_runs::Error::Invalid(e.to_string()))?;
+    pool.install(run)
+}
+
+fn run() -> cavenav_runs::Result<()> {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(256);
+    let random = std::env::args().nth(2).is_some_and(|a| a == "random");
     let ticks = 40;
     let preset = cavenav_core::Preset::paper();
     let suite = resolve_suite("random", &preset)?;
@@ -30,14 +38,24 @@ fn main() -> cavenav_runs::Result<()> {
     }
     let tick = start.elapsed().as_secs_f64() / ticks as f64;
 
-    let mut envs = Envs::new(n as u32, "paper", None, Rewards::default())?;
+    let mut envs = Envs::new(n as u32, "paper", EnvOptions { expert_labels: !random, ..Default::default() })?;
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let suite = envs.suite("random")?;
     let choices: Vec<_> =
         (0..n).map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 0, episode: i as u64 })).collect();
     envs.reset(&choices)?;
     let mut camera = vec![0u8; n * 64 * 64 * 3];
     let mut lidar = vec![0f32; n * 20];
-    let labels = |envs: &Envs| envs.states().iter().map(|s: &EnvState| s.expert_action as i64).collect::<Vec<_>>();
+    let mut labels = |envs: &Envs| {
+        let draw = |rng: &mut u64| {
+            *rng = rng.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((*rng >> 33) % 3) as i64
+        };
+        envs.states()
+            .iter()
+            .map(|s: &EnvState| s.expert_action.map_or_else(|| draw(&mut rng), i64::from))
+            .collect::<Vec<_>>()
+    };
     // Environments whose episode ended start their next one (next-step autoreset).
     let mut next = n as u64;
     let mut ended = |envs: &Envs| {
@@ -54,7 +72,7 @@ fn main() -> cavenav_runs::Result<()> {
         let resets = ended(&envs);
         envs.step(&labels(&envs), &resets)?;
     }
-    let (mut stepping, mut observing) = (0.0, 0.0);
+    let (mut stepping, mut observing, mut p1) = (0.0, 0.0, 0.0);
     for _ in 0..ticks {
         let actions = labels(&envs);
         let resets = ended(&envs);
@@ -64,8 +82,14 @@ fn main() -> cavenav_runs::Result<()> {
         let t = Instant::now();
         envs.observe(&mut camera, &mut lidar)?;
         observing += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let fresh = envs.observations();
+        std::hint::black_box(&fresh);
+        drop(fresh);
+        p1 += t.elapsed().as_secs_f64();
     }
     let (step, observe) = (stepping / ticks as f64, observing / ticks as f64);
+    println!("observations (new arrays) {:.2} ms", p1 / ticks as f64 * 1e3);
     println!(
         "N {n}: EvalRun tick {:.2} ms; Envs step {:.2} ms + observe {:.2} ms",
         tick * 1e3,

@@ -44,6 +44,25 @@ impl Default for Rewards {
     }
 }
 
+/// How [`Envs`] are built, besides their number and preset.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvOptions {
+    /// The sensor backend (`None`: the preset's).
+    pub sensors: Option<SensorChoice>,
+    /// The reward scheme.
+    pub rewards: Rewards,
+    /// Label every state with the expert's action ([`EnvState::expert_action`]). Off, a step
+    /// skips the expert's decision for every environment (with random actions, about a third
+    /// of a step's time).
+    pub expert_labels: bool,
+}
+
+impl Default for EnvOptions {
+    fn default() -> Self {
+        Self { sensors: None, rewards: Rewards::default(), expert_labels: true }
+    }
+}
+
 /// Which half of the tick runs.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
 enum Half {
@@ -77,8 +96,9 @@ pub struct EnvState {
     pub steps: u32,
     /// The agent's pose: x, y (cells), heading (degrees).
     pub pose: [f32; 3],
-    /// The expert's action in this state (0 forward, 1 left, 2 right).
-    pub expert_action: u8,
+    /// The expert's action in this state (0 forward, 1 left, 2 right); `None` when the
+    /// environments were built without expert labels.
+    pub expert_action: Option<u8>,
     /// The episode index in its suite.
     pub episode: u64,
     /// The episode seed.
@@ -95,32 +115,30 @@ pub struct Envs {
     started: Vec<bool>,
     suites: HashMap<String, Arc<Suite>>,
     rewards: Rewards,
+    labels: bool,
 }
 
 impl Envs {
-    /// `n` idle environments under `preset` (a built-in name or a TOML file), sensed by
-    /// `sensors` (`None`: the preset's backend). Call [`Envs::reset`] before stepping them.
-    pub fn new(n: u32, preset: &str, sensors: Option<SensorChoice>, rewards: Rewards) -> Result<Self> {
-        Self::with_plugins(n, preset, sensors, rewards, |_| {})
+    /// `n` idle environments under `preset` (a built-in name or a TOML file), built as
+    /// `options` say. Call [`Envs::reset`] before stepping them.
+    pub fn new(n: u32, preset: &str, options: EnvOptions) -> Result<Self> {
+        Self::with_plugins(n, preset, options, |_| {})
     }
 
     /// Like [`Envs::new`], letting `extend` add plugins (a sensor plugin, whose registered
     /// observation features [`Envs::plugin_features`] then lists) before the environments are
     /// spawned.
-    pub fn with_plugins(
-        n: u32,
-        preset: &str,
-        sensors: Option<SensorChoice>,
-        rewards: Rewards,
-        extend: impl FnOnce(&mut App),
-    ) -> Result<Self> {
+    pub fn with_plugins(n: u32, preset: &str, options: EnvOptions, extend: impl FnOnce(&mut App)) -> Result<Self> {
         ensure!(n >= 1, "the number of environments must be at least 1");
         let preset = assets::load_preset(preset)?;
-        let backend = sensors::resolve(sensors, &preset);
+        let backend = sensors::resolve(options.sensors, &preset);
         sensors::check(backend, &crate::Silent)?;
         let mut app = App::new();
         app.insert_resource(preset.clone());
-        app.add_plugins((HeadlessPlugins, ExpertLabelsPlugin, ExternalDriverPlugin));
+        app.add_plugins((HeadlessPlugins, ExternalDriverPlugin));
+        if options.expert_labels {
+            app.add_plugins(ExpertLabelsPlugin);
+        }
         sensors::add(&mut app, backend);
         extend(&mut app);
         ObservationFeatures::init(app.world_mut());
@@ -161,7 +179,8 @@ impl Envs {
             states: vec![EnvState::default(); count],
             started: vec![false; count],
             suites: HashMap::new(),
-            rewards,
+            rewards: options.rewards,
+            labels: options.expert_labels,
         })
     }
 
@@ -197,9 +216,11 @@ impl Envs {
 
     /// Starts the chosen episodes (environment slot, episode) and senses them.
     pub fn reset(&mut self, choices: &[(usize, EpisodeChoice)]) -> Result<()> {
-        self.start(choices)?;
-        self.sense(&[]);
-        Ok(())
+        on_pool(self.envs.len(), || {
+            self.start(choices)?;
+            self.sense(&[]);
+            Ok(())
+        })
     }
 
     fn start(&mut self, choices: &[(usize, EpisodeChoice)]) -> Result<()> {
@@ -240,6 +261,27 @@ impl Envs {
     /// the episodes in `resets`, whose environments ignore their action this step (Gymnasium's
     /// next-step autoreset). Every other environment must be running an episode.
     pub fn step(&mut self, actions: &[i64], resets: &[(usize, EpisodeChoice)]) -> Result<()> {
+        on_pool(self.envs.len(), || self.step_here(actions, resets))
+    }
+
+    /// [`Envs::step`], then [`Envs::observations`], in one hand-over to the pool (each costs
+    /// about 0.1 ms on a 2-core VM whose workers have gone to sleep).
+    pub fn step_observed(&mut self, actions: &[i64], resets: &[(usize, EpisodeChoice)]) -> Result<(Vec<u8>, Vec<f32>)> {
+        on_pool(self.envs.len(), || {
+            self.step_here(actions, resets)?;
+            Ok(self.observations())
+        })
+    }
+
+    /// [`Envs::reset`], then [`Envs::observations`], in one hand-over to the pool.
+    pub fn reset_observed(&mut self, choices: &[(usize, EpisodeChoice)]) -> Result<(Vec<u8>, Vec<f32>)> {
+        on_pool(self.envs.len(), || {
+            self.reset(choices)?;
+            Ok(self.observations())
+        })
+    }
+
+    fn step_here(&mut self, actions: &[i64], resets: &[(usize, EpisodeChoice)]) -> Result<()> {
         let n = self.envs.len();
         ensure!(actions.len() == n, "expected {n} actions (one per environment), got {}", actions.len());
         let mut resetting = vec![false; n];
@@ -329,7 +371,7 @@ impl Envs {
             if let Some(pose) = agent.get::<Pose>() {
                 state.pose = [pose.position.x, pose.position.y, pose.heading_deg];
             }
-            state.expert_action = agent.get::<ExpertLabel>().map_or(0, |l| l.0.label());
+            state.expert_action = if self.labels { agent.get::<ExpertLabel>().map(|l| l.0.label()) } else { None };
         }
     }
 
@@ -409,20 +451,36 @@ impl Envs {
     }
 
     /// Every environment's camera image and LiDAR ranges as [`Envs::observe`] writes them, in
-    /// new vectors (filled by one copy each, without zeroing them first).
+    /// new vectors. The images are copied in parallel into memory not zeroed first: at 256
+    /// environments their 3 MB took a third of a step to copy on one thread (2-core host).
     pub fn observations(&self) -> (Vec<u8>, Vec<f32>) {
         let [h, w, c] = self.camera_shape();
         let (frame, rays) = (h * w * c, self.lidar_rays());
         let n = self.envs.len();
-        let (mut camera, mut lidar) = (Vec::with_capacity(n * frame), Vec::with_capacity(n * rays));
+        let world = &self.world;
+        let mut camera = Vec::with_capacity(n * frame);
+        on_pool(n, || {
+            camera.spare_capacity_mut()[..n * frame].par_chunks_mut(frame).zip(&self.agents).for_each(
+                |(out, agent)| match world.get::<Camera>(*agent) {
+                    Some(cam) if cam.pixels.len() == frame => {
+                        out.write_copy_of_slice(&cam.pixels);
+                    }
+                    _ => out.iter_mut().for_each(|p| {
+                        p.write(0);
+                    }),
+                },
+            );
+        });
+        // SAFETY: the loop above wrote each of the first `n * frame` bytes (every chunk of
+        // `frame` bytes is a copy of an image or zeros), within the capacity reserved.
+        #[allow(unsafe_code)]
+        unsafe {
+            camera.set_len(n * frame);
+        }
+        let mut lidar = Vec::with_capacity(n * rays);
         let max_range = self.preset.lidar.max_range;
         for agent in &self.agents {
-            let agent = self.world.entity(*agent);
-            match agent.get::<Camera>() {
-                Some(cam) if cam.pixels.len() == frame => camera.extend_from_slice(&cam.pixels),
-                _ => camera.resize(camera.len() + frame, 0),
-            }
-            match agent.get::<Lidar>() {
+            match world.get::<Lidar>(*agent) {
                 Some(scan) if scan.ranges.len() == rays => {
                     lidar.extend(scan.ranges.iter().map(|r| (r / max_range).clamp(0.0, 1.0)));
                 }
@@ -460,6 +518,16 @@ pub enum FeatureOut<'a> {
     F32(&'a mut [f32]),
     /// A `u8` feature.
     U8(&'a mut [u8]),
+}
+
+/// [`crate::on_pool`] when there are several environments: one environment's parallel loops
+/// do not split, so it stays on this thread, without the hand-over.
+fn on_pool<R: Send>(envs: usize, work: impl FnOnce() -> R + Send) -> R {
+    if envs < 2 {
+        work()
+    } else {
+        crate::on_pool(work)
+    }
 }
 
 /// `goal`, `crash`, `timeout`, or `running` when there is no outcome.

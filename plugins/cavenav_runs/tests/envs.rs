@@ -1,7 +1,7 @@
 //! Environments stepped from outside: the expert's labels drive the expert's own episodes.
 
 use cavenav_core::Outcome;
-use cavenav_runs::{evaluate, EnvState, Envs, EpisodeChoice, EvalSpec, Rewards, Silent};
+use cavenav_runs::{evaluate, EnvOptions, EnvState, Envs, EpisodeChoice, EvalSpec, Silent};
 
 /// Drives environment 0 with the expert's label until the episode ends.
 fn drive_with_labels(envs: &mut Envs) -> EnvState {
@@ -10,7 +10,7 @@ fn drive_with_labels(envs: &mut Envs) -> EnvState {
         if state.outcome.is_some() {
             return state;
         }
-        envs.step(&[state.expert_action as i64], &[]).unwrap();
+        envs.step(&[i64::from(state.expert_action.unwrap())], &[]).unwrap();
     }
     panic!("the episode did not end");
 }
@@ -20,7 +20,7 @@ fn the_experts_labels_replay_cavenav_eval_episode_by_episode() {
     let spec =
         EvalSpec { suites: vec!["test1".into(), "caves".into()], episodes: 3, envs: 2, seed: 11, ..Default::default() };
     let report = evaluate(&spec, &Silent).unwrap();
-    let mut envs = Envs::new(1, "paper", None, Rewards::default()).unwrap();
+    let mut envs = Envs::new(1, "paper", EnvOptions::default()).unwrap();
     for suite_report in &report.suites {
         let name = &suite_report.summary.name;
         let suite = envs.suite(name).unwrap();
@@ -37,7 +37,7 @@ fn the_experts_labels_replay_cavenav_eval_episode_by_episode() {
 
 #[test]
 fn bad_actions_and_steps_after_the_end_are_errors() {
-    let mut envs = Envs::new(2, "paper", None, Rewards::default()).unwrap();
+    let mut envs = Envs::new(2, "paper", EnvOptions::default()).unwrap();
     let err = envs.step(&[0, 0], &[]).unwrap_err().to_string();
     assert_eq!(err, "environment 0 has no episode yet: call reset() first");
     let suite = envs.suite("test1").unwrap();
@@ -59,4 +59,37 @@ fn bad_actions_and_steps_after_the_end_are_errors() {
     let err = envs.step(&[0, 1], &[]).unwrap_err().to_string();
     assert!(err.starts_with("environment 0: its episode has ended"), "{err}");
     assert!(envs.suite("nowhere").unwrap_err().to_string().starts_with("no suite `nowhere`"));
+}
+
+#[test]
+fn without_expert_labels_the_states_have_none_and_the_observations_are_the_same() {
+    let labelled = EnvOptions::default();
+    let unlabelled = EnvOptions { expert_labels: false, ..Default::default() };
+    let run = |options: EnvOptions| {
+        let mut envs = Envs::new(3, "paper", options).unwrap();
+        let suite = envs.suite("random").unwrap();
+        let choices: Vec<_> =
+            (0..3).map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 5, episode: i as u64 })).collect();
+        envs.reset(&choices).unwrap();
+        let mut seen = vec![envs.observations()];
+        let mut labels = Vec::new();
+        for step in 0..40 {
+            let resets: Vec<_> = (0..3)
+                .filter(|&i| envs.states()[i].outcome.is_some())
+                .map(|i| (i, EpisodeChoice { suite: suite.clone(), seed: 5, episode: 3 + step * 3 + i as u64 }))
+                .collect();
+            labels.extend(envs.states().iter().map(|s| s.expert_action));
+            envs.step(&[0, 1, (step % 3) as i64], &resets).unwrap();
+            seen.push(envs.observations());
+        }
+        (seen, labels)
+    };
+    let (with, labels) = run(labelled);
+    let (without, none) = run(unlabelled);
+    assert!(labels.iter().all(|l| matches!(l, Some(0..=2))), "{labels:?}");
+    assert!(none.iter().all(Option::is_none));
+    assert_eq!(with, without);
+    // Images are copied per environment: environment 1's is not environment 0's.
+    let frame = 64 * 64 * 3;
+    assert_ne!(with[5].0[..frame], with[5].0[frame..2 * frame]);
 }

@@ -51,11 +51,14 @@ class CaveEnv(gym.Env):
         plugins: sensor plugins to add by name (``["beacon"]``: the example beacon, observed as
             ``obs["beacon"]``).
         render_size: height in pixels of a rendered frame.
+        expert_labels: label every state with the scripted expert's action (``info``'s
+            ``expert_action``); False skips the expert's decision, for learners that do not
+            use it (with random actions, about a third of a step's time).
 
     ``terminated`` is true on the goal or a crash, ``truncated`` at the suite's step limit.
     ``info``: ``outcome`` (``running``/``goal``/``crash``/``timeout``), ``steps``, ``pose``
     (x, y in cells, heading in degrees), ``expert_action`` (the scripted expert's action in
-    this state: DAgger labels), ``episode``, ``episode_seed``.
+    this state: DAgger labels; absent without ``expert_labels``), ``episode``, ``episode_seed``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -71,6 +74,7 @@ class CaveEnv(gym.Env):
         sensors=None,
         render_size=256,
         plugins=(),
+        expert_labels=True,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
@@ -82,6 +86,7 @@ class CaveEnv(gym.Env):
             reward_crash=reward_crash,
             reward_step=reward_step,
             plugins=[str(p) for p in plugins],
+            expert_labels=bool(expert_labels),
         )
         self._preset = preset
         self._native = _cavenav.Envs(1, preset, **self._config)

@@ -30,8 +30,9 @@ class VectorCaveEnv(gym.vector.VectorEnv):
 
     Observations are batched numpy arrays, ``camera`` ``(N, 64, 64, 3)`` uint8 and ``lidar``
     ``(N, 20)`` float32; ``info`` holds arrays ``outcome``, ``steps``, ``pose``,
-    ``expert_action``, ``episode``, ``episode_seed`` (each with its ``_name`` mask, as
-    Gymnasium's vector info does; ``_outcome`` marks the environments whose episode ended).
+    ``expert_action`` (absent without ``expert_labels``), ``episode``, ``episode_seed`` (each
+    with its ``_name`` mask, as Gymnasium's vector info does; ``_outcome`` marks the
+    environments whose episode ended).
     Other arguments: as ``CaveEnv``.
     """
 
@@ -49,6 +50,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
         sensors=None,
         render_size=256,
         plugins=(),
+        expert_labels=True,
     ):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be at least 1, not {num_envs}")
@@ -65,6 +67,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             reward_crash=reward_crash,
             reward_step=reward_step,
             plugins=[str(p) for p in plugins],
+            expert_labels=bool(expert_labels),
         )
         self._suite = str(suite)
         self.max_steps = self._native.max_steps(self._suite)
@@ -89,13 +92,14 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             "_steps": self._all,
             "pose": pose,
             "_pose": self._all,
-            "expert_action": expert,
-            "_expert_action": self._all,
             "episode": episode,
             "_episode": self._all,
             "episode_seed": seed,
             "_episode_seed": self._all,
         }
+        if expert is not None:
+            info["expert_action"] = expert
+            info["_expert_action"] = self._all
         return {"camera": camera, "lidar": lidar, **plugins}, reward, terminated, truncated, info
 
     def reset(self, *, seed=None, options=None):
@@ -147,20 +151,23 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             raise ValueError(
                 f"expected an array of {self.num_envs} actions (one per environment), got shape {actions.shape}"
             )
-        if not np.issubdtype(actions.dtype, np.integer):
+        if actions.dtype.kind not in "iu":  # signed or unsigned integers
             raise ValueError(f"actions must be integers 0, 1 or 2, not {actions.dtype}")
         if self._masters is None:
             raise RuntimeError("call reset() before step()")
-        slots = np.flatnonzero(self._autoreset)
-        if slots.size:
+        actions = actions.astype(np.int64, copy=False)
+        if self._autoreset.any():
+            slots = np.flatnonzero(self._autoreset)
             self._episodes[slots] += self._strides[slots]
-        arrays = self._native.step(
-            actions.astype(np.int64, copy=False),
-            slots.tolist(),
-            self._suite,
-            self._masters[slots].tolist(),
-            self._episodes[slots].tolist(),
-        )
+            arrays = self._native.step(
+                actions,
+                slots.tolist(),
+                self._suite,
+                self._masters[slots].tolist(),
+                self._episodes[slots].tolist(),
+            )
+        else:
+            arrays = self._native.step(actions)
         obs, reward, terminated, truncated, info = self._unpack(arrays)
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, info
