@@ -20,7 +20,7 @@ pub struct Envs {
 }
 
 /// The sensor plugins a Python user can add by name.
-const PLUGINS: &[&str] = &["beacon"];
+const PLUGINS: &[&str] = &["beacon", "memory"];
 
 /// Episodes to start: environment slots, the suite, master seeds and episode indices.
 fn choices(
@@ -200,6 +200,9 @@ impl Envs {
         let extend = move |app: &mut bevy_app::App| {
             if plugins.iter().any(|p| p == "beacon") {
                 app.add_plugins(cavenav_beacon::BeaconPlugin::default());
+            }
+            if plugins.iter().any(|p| p == "memory") {
+                app.add_plugins(cavenav_memory::MemoryPlugin);
             }
         };
         let inner = py.detach(|| cavenav_runs::Envs::with_plugins(num_envs, preset, options, extend)).map_err(to_py)?;

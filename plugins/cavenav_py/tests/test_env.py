@@ -119,5 +119,20 @@ def test_a_sensor_plugins_feature_is_observed_by_its_name():
     envs = cavenav.VectorCaveEnv(num_envs=2, plugins=["beacon"])
     obs, _ = envs.reset(seed=0)
     assert obs["beacon"].shape == (2, 4) and envs.observation_space.contains(obs)
-    with pytest.raises(ValueError, match="no sensor plugin `sonar`: choose from beacon"):
+    with pytest.raises(ValueError, match="no sensor plugin `sonar`: choose from beacon, memory"):
         cavenav.CaveEnv(plugins=["sonar"])
+
+
+def test_the_map_memory_is_observed_and_starts_afresh_each_episode():
+    env = cavenav.CaveEnv(suite="test1", plugins=["memory"], expert_labels=False)
+    assert env.observation_space["memory"].shape == (32, 32, 4)
+    obs, info = env.reset(seed=1)
+    assert obs["memory"].dtype == np.uint8 and env.observation_space.contains(obs)
+    # Turn in place (the walls round about), then a few steps forward (visited cells).
+    for action in [1] * 60 + [0] * 30:
+        obs, _, terminated, truncated, _ = env.step(action)
+    assert not (terminated or truncated)
+    walls, visited = obs["memory"][..., 0], obs["memory"][..., 2]
+    assert (walls > 0).sum() > 20 and (visited > 0).sum() >= 1
+    first, _ = env.reset(seed=1)
+    assert (first["memory"][..., 0] > 0).sum() < (walls > 0).sum()

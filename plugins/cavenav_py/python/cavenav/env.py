@@ -48,8 +48,9 @@ class CaveEnv(gym.Env):
         reward_goal, reward_crash: added on reaching the goal / touching a wall (+1 / -1).
         reward_step: added on every step (0; a negative value is a per-step cost).
         sensors: ``cpu``, ``gpu`` or ``auto`` (None: the preset's backend; same readings).
-        plugins: sensor plugins to add by name (``["beacon"]``: the example beacon, observed as
-            ``obs["beacon"]``).
+        plugins: sensor plugins to add by name: ``"beacon"`` (the example beacon, observed as
+            ``obs["beacon"]``), ``"memory"`` (the map memory's egocentric crop, ``obs["memory"]``,
+            uint8 32 x 32 x 4: wall, free, visited, goal; the preset's ``[memory]`` settings).
         render_size: height in pixels of a rendered frame.
         expert_labels: label every state with the scripted expert's action (``info``'s
             ``expert_action``); False skips the expert's decision, for learners that do not
