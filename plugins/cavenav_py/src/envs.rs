@@ -1,7 +1,7 @@
 //! `cavenav._cavenav.Envs`: N environments in one App, stepped with a numpy array of actions.
 //! The Gymnasium classes (`cavenav.CaveEnv`, `cavenav.VectorCaveEnv`) are built on it.
 
-use cavenav_runs::{EnvOptions, EnvState, EpisodeChoice, Rewards};
+use cavenav_runs::{EnvOptions, EnvState, EpisodeChoice, Rewards, Teacher};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -160,10 +160,10 @@ impl Envs {
 impl Envs {
     /// `num_envs` idle environments under `preset` (a built-in name or a TOML file), sensed
     /// by `sensors` (`cpu`, `gpu`, `auto`; None: the preset's), with the reward scheme
-    /// `reward_goal`, `reward_crash`, `reward_step`, and the expert's label of every state
-    /// unless `expert_labels` is false.
+    /// `reward_goal`, `reward_crash`, `reward_step`, and `teacher`'s label of every state
+    /// (`expert` or `explorer`) unless `expert_labels` is false.
     #[new]
-    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0, plugins=Vec::new(), expert_labels=true))]
+    #[pyo3(signature = (num_envs, preset="paper", sensors=None, reward_goal=1.0, reward_crash=-1.0, reward_step=0.0, plugins=Vec::new(), expert_labels=true, teacher="expert"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -175,6 +175,7 @@ impl Envs {
         reward_step: f32,
         plugins: Vec<String>,
         expert_labels: bool,
+        teacher: &str,
     ) -> PyResult<Self> {
         for name in &plugins {
             if !PLUGINS.contains(&name.as_str()) {
@@ -196,7 +197,16 @@ impl Envs {
             }
         };
         let rewards = Rewards { goal: reward_goal, crash: reward_crash, step: reward_step };
-        let options = EnvOptions { sensors, rewards, expert_labels };
+        let teacher = match teacher {
+            "expert" => Teacher::Expert,
+            "explorer" => Teacher::Explorer,
+            other => {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "no teacher `{other}`: choose from expert, explorer"
+                )));
+            }
+        };
+        let options = EnvOptions { sensors, rewards, labels: expert_labels.then_some(teacher) };
         let extend = move |app: &mut bevy_app::App| {
             if plugins.iter().any(|p| p == "beacon") {
                 app.add_plugins(cavenav_beacon::BeaconPlugin::default());

@@ -98,6 +98,8 @@ def test_bad_arguments_raise_with_the_clis_messages(tmp_path):
         cavenav.CaveEnv(suite=str(bad))
     with pytest.raises(ValueError, match="no preset|preset"):
         cavenav.CaveEnv(preset="no-such-preset")
+    with pytest.raises(ValueError, match="no teacher `oracle`: choose from expert, explorer"):
+        cavenav.CaveEnv(teacher="oracle")
     env = cavenav.CaveEnv()
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(0)

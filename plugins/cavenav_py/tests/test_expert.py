@@ -1,4 +1,5 @@
-"""Driving CaveEnv with the expert's action from info replays `cavenav eval --driver expert`."""
+"""Driving CaveEnv with the teacher's action from info replays `cavenav eval --driver expert`
+(or `--driver explorer` with the exploring expert as the teacher)."""
 
 import pytest
 
@@ -8,12 +9,14 @@ SEED = 3
 EPISODES = 4
 
 
-@pytest.mark.parametrize("suite", ["test1", "random", "caves"])
-def test_expert_labels_give_evals_outcomes_and_steps_episode_by_episode(suite):
-    report = cavenav.eval(driver="expert", suites=[suite], episodes=EPISODES, seed=SEED, envs=2)
+@pytest.mark.parametrize(
+    "suite,teacher", [("test1", "expert"), ("random", "expert"), ("caves", "expert"), ("test1", "explorer")]
+)
+def test_teacher_labels_give_evals_outcomes_and_steps_episode_by_episode(suite, teacher):
+    report = cavenav.eval(driver=teacher, suites=[suite], episodes=EPISODES, seed=SEED, envs=2)
     results = report["suites"][0]["results"]
     assert [r["episode"] for r in results] == list(range(EPISODES))
-    env = cavenav.CaveEnv(suite=suite)
+    env = cavenav.CaveEnv(suite=suite, teacher=teacher)
     for expected in results:
         _, info = env.reset(seed=SEED, options={"episode": expected["episode"]})
         assert info["episode_seed"] == expected["seed"]

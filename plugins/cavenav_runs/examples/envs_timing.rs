@@ -38,7 +38,11 @@ fn run() -> cavenav_runs::Result<()> {
     }
     let tick = start.elapsed().as_secs_f64() / ticks as f64;
 
-    let mut envs = Envs::new(n as u32, "paper", EnvOptions { expert_labels: !random, ..Default::default() })?;
+    let mut envs = Envs::new(
+        n as u32,
+        "paper",
+        EnvOptions { labels: (!random).then_some(cavenav_runs::Teacher::Expert), ..Default::default() },
+    )?;
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let suite = envs.suite("random")?;
     let choices: Vec<_> =

@@ -103,7 +103,7 @@ impl Teacher {
     }
 
     /// Its labelling plugin.
-    fn add_to(self, app: &mut App) {
+    pub(crate) fn add_to(self, app: &mut App) {
         match self {
             Teacher::Expert => app.add_plugins(ExpertLabelsPlugin),
             Teacher::Explorer => app.add_plugins(cavenav_memory::ExplorerLabelsPlugin),

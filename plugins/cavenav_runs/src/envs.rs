@@ -14,7 +14,7 @@ use cavenav_core::{
     Camera, Episode, EpisodeStatus, ExpertLabel, FeatureSpec, FeatureValue, Lidar, ObservationFeatures, Outcome, Pose,
     Preset, SensorChoice, SimTick, TickSystems,
 };
-use cavenav_drivers::{ExpertLabelsPlugin, ExternalAction, ExternalDriverPlugin, EXTERNAL};
+use cavenav_drivers::{ExternalAction, ExternalDriverPlugin, EXTERNAL};
 use cavenav_judge::EpisodeLog;
 use cavenav_world::{spawn_environments, start_episode, EpisodeSetup, Suite};
 use rayon::prelude::*;
@@ -23,6 +23,7 @@ use std::sync::Arc;
 
 use crate::error::{bail, ensure};
 use crate::sim::{suite_preset, HeadlessPlugins};
+use crate::Teacher;
 use crate::{assets, sensors, suites, Result};
 
 /// The reward of a step: `step` every step, plus `goal` on reaching it or `crash` on touching a
@@ -51,15 +52,16 @@ pub struct EnvOptions {
     pub sensors: Option<SensorChoice>,
     /// The reward scheme.
     pub rewards: Rewards,
-    /// Label every state with the expert's action ([`EnvState::expert_action`]). Off, a step
-    /// skips the expert's decision for every environment (with random actions, about a third
-    /// of a step's time).
-    pub expert_labels: bool,
+    /// Who labels every state ([`EnvState::expert_action`]): the expert (the default), the
+    /// exploring expert (from the agent's map memory, which it adds), or nobody (`None`: a step
+    /// then skips the teacher's decision for every environment; with random actions and the
+    /// expert, about a third of a step's time).
+    pub labels: Option<Teacher>,
 }
 
 impl Default for EnvOptions {
     fn default() -> Self {
-        Self { sensors: None, rewards: Rewards::default(), expert_labels: true }
+        Self { sensors: None, rewards: Rewards::default(), labels: Some(Teacher::Expert) }
     }
 }
 
@@ -96,8 +98,8 @@ pub struct EnvState {
     pub steps: u32,
     /// The agent's pose: x, y (cells), heading (degrees).
     pub pose: [f32; 3],
-    /// The expert's action in this state (0 forward, 1 left, 2 right); `None` when the
-    /// environments were built without expert labels.
+    /// The teacher's action in this state (0 forward, 1 left, 2 right); `None` when the
+    /// environments were built without labels.
     pub expert_action: Option<u8>,
     /// The episode index in its suite.
     pub episode: u64,
@@ -136,8 +138,8 @@ impl Envs {
         let mut app = App::new();
         app.insert_resource(preset.clone());
         app.add_plugins((HeadlessPlugins, ExternalDriverPlugin));
-        if options.expert_labels {
-            app.add_plugins(ExpertLabelsPlugin);
+        if let Some(teacher) = options.labels {
+            teacher.add_to(&mut app);
         }
         sensors::add(&mut app, backend);
         extend(&mut app);
@@ -180,7 +182,7 @@ impl Envs {
             started: vec![false; count],
             suites: HashMap::new(),
             rewards: options.rewards,
-            labels: options.expert_labels,
+            labels: options.labels.is_some(),
         })
     }
 
@@ -459,6 +461,7 @@ impl Envs {
         let n = self.envs.len();
         let world = &self.world;
         let mut camera = Vec::with_capacity(n * frame);
+        // `frame` > 0: a preset's camera is at least 1 x 2 pixels.
         on_pool(n, || {
             camera.spare_capacity_mut()[..n * frame].par_chunks_mut(frame).zip(&self.agents).for_each(
                 |(out, agent)| match world.get::<Camera>(*agent) {

@@ -64,7 +64,7 @@ fn bad_actions_and_steps_after_the_end_are_errors() {
 #[test]
 fn without_expert_labels_the_states_have_none_and_the_observations_are_the_same() {
     let labelled = EnvOptions::default();
-    let unlabelled = EnvOptions { expert_labels: false, ..Default::default() };
+    let unlabelled = EnvOptions { labels: None, ..Default::default() };
     let run = |options: EnvOptions| {
         let mut envs = Envs::new(3, "paper", options).unwrap();
         let suite = envs.suite("random").unwrap();

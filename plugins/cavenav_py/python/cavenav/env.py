@@ -52,9 +52,11 @@ class CaveEnv(gym.Env):
             ``obs["beacon"]``), ``"memory"`` (the map memory's egocentric crop, ``obs["memory"]``,
             uint8 32 x 32 x 4: wall, free, visited, goal; the preset's ``[memory]`` settings).
         render_size: height in pixels of a rendered frame.
-        expert_labels: label every state with the scripted expert's action (``info``'s
-            ``expert_action``); False skips the expert's decision, for learners that do not
-            use it (with random actions, about a third of a step's time).
+        expert_labels: label every state with the teacher's action (``info``'s
+            ``expert_action``); False skips the teacher's decision, for learners that do not
+            use it (with random actions and the expert, about a quarter of a step's time).
+        teacher: who labels: ``"expert"`` (the paper's scripted expert) or ``"explorer"`` (the
+            exploring expert, which plans on the agent's own map memory; a step costs more).
 
     ``terminated`` is true on the goal or a crash, ``truncated`` at the suite's step limit.
     ``info``: ``outcome`` (``running``/``goal``/``crash``/``timeout``), ``steps``, ``pose``
@@ -76,6 +78,7 @@ class CaveEnv(gym.Env):
         render_size=256,
         plugins=(),
         expert_labels=True,
+        teacher="expert",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
@@ -88,6 +91,7 @@ class CaveEnv(gym.Env):
             reward_step=reward_step,
             plugins=[str(p) for p in plugins],
             expert_labels=bool(expert_labels),
+            teacher=str(teacher),
         )
         self._preset = preset
         self._native = _cavenav.Envs(1, preset, **self._config)

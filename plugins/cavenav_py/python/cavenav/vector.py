@@ -51,6 +51,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
         render_size=256,
         plugins=(),
         expert_labels=True,
+        teacher="expert",
     ):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be at least 1, not {num_envs}")
@@ -68,6 +69,7 @@ class VectorCaveEnv(gym.vector.VectorEnv):
             reward_step=reward_step,
             plugins=[str(p) for p in plugins],
             expert_labels=bool(expert_labels),
+            teacher=str(teacher),
         )
         self._suite = str(suite)
         self.max_steps = self._native.max_steps(self._suite)
