@@ -329,3 +329,32 @@ fn the_window_shows_the_offscreen_render_and_the_hud() {
     assert!(ink(layout.hud_origin.0, layout.legend_origin.0) > 500, "no status text");
     assert!(ink(layout.legend_origin.0, layout.width) > 500, "no legend");
 }
+
+#[test]
+fn a_session_with_the_map_memory_records_it_and_its_trace_replays_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("expert");
+    let args = ["teleop", "--headless", "--driver", "expert", "--memory", "--episodes", "1", "--suite", "test1"];
+    let out = cavenav(&[&args[..], &["--data", s(&data)]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let info = std::fs::read_to_string(data.join("meta/info.json")).unwrap();
+    assert!(info.contains("\"memory\""), "{info}");
+    // A person's trace with the memory on: the replay of its saved copy records the same bytes.
+    let (trace, again, model) =
+        (dir.path().join("t.jsonl"), dir.path().join("t2.jsonl"), dir.path().join("m.safetensors"));
+    tiny_model(&model, 64);
+    scripted_trace(&trace, &model);
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let (first, rest) = text.split_once('\n').unwrap();
+    let mut header: serde_json::Value = serde_json::from_str(first).unwrap();
+    header["session"]["memory"] = true.into();
+    std::fs::write(&trace, format!("{header}\n{rest}")).unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let out = cavenav(&["teleop", "--trace", s(&trace), "--data", s(&a), "--save-trace", s(&again)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(std::fs::read_to_string(&again).unwrap().contains("\"memory\":true"));
+    let out = cavenav(&["teleop", "--headless", "--trace", s(&again), "--data", s(&b)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(std::fs::read_to_string(a.join("meta/info.json")).unwrap().contains("\"memory\""));
+    assert!(files(&a) == files(&b), "replaying the saved trace recorded other bytes");
+}

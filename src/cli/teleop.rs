@@ -64,6 +64,10 @@ pub struct TeleopArgs {
     /// Learning rate of the training control (the paper: 0.01, SGD, batch 1).
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub lr: f32,
+    /// Add the map memory: its egocentric crop is recorded with every frame (feature `memory`)
+    /// and its known walls are drawn on the top-down view.
+    #[arg(long, conflicts_with = "trace")]
+    pub memory: bool,
     /// Run without a window (also the case when there is no display).
     #[arg(long)]
     pub headless: bool,
@@ -96,6 +100,7 @@ pub fn run(args: TeleopArgs) -> Result<()> {
             model: args.model.as_ref().map(|p| p.display().to_string()),
             train_seed: args.train_seed,
             learning_rate: args.lr,
+            memory: args.memory,
         },
     };
     let person = args.driver.is_none();
@@ -167,6 +172,9 @@ fn build_session(
     let mut app = App::new();
     app.insert_resource(preset.clone());
     app.add_plugins(HeadlessPlugins);
+    if settings.memory {
+        app.add_plugins(cavenav_memory::MemoryPlugin);
+    }
     let config = SessionConfig {
         preset,
         suite,

@@ -225,7 +225,8 @@ impl TeleopSession {
             config;
         let model = PolicyModel::new(net, &preset)?;
         let dataset_error = |source| SessionError::Dataset { dir: data.clone(), source };
-        let info = DatasetInfo::from_features(&preset, &ObservationFeatures::builtin(&preset));
+        // Every feature of the App, sensor plugins' (the map memory's) included.
+        let info = DatasetInfo::from_features(&preset, &ObservationFeatures::init(app.world_mut()));
         let existed = data.join("meta/info.json").is_file();
         // The writer first: it refuses a dataset recorded with other settings, saying how.
         let writer = DatasetWriter::create_or_append(&data, &info).map_err(dataset_error)?;

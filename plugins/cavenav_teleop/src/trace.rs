@@ -53,6 +53,9 @@ pub struct TraceSession {
     pub train_seed: u64,
     /// Learning rate of the training presses.
     pub learning_rate: f32,
+    /// The map memory was added (`--memory`): recorded, and drawn on the top-down view.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub memory: bool,
 }
 
 /// The first line of a trace.
@@ -244,6 +247,7 @@ mod tests {
             model: None,
             train_seed: 0,
             learning_rate: 0.01,
+            memory: false,
         }
     }
 

@@ -153,6 +153,7 @@ mod tests {
             model: None,
             train_seed: 0,
             learning_rate: 0.01,
+            memory: false,
         };
         assert!(check_session(&session).unwrap_err().contains("`episodes`"));
         session.episodes = Some(MAX_SESSION_EPISODES);

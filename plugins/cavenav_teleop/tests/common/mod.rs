@@ -68,6 +68,7 @@ pub fn trace_session() -> TraceSession {
         model: None,
         train_seed: 1,
         learning_rate: 0.01,
+        memory: false,
     }
 }
 
