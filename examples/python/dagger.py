@@ -7,7 +7,11 @@ strips) and the last action. round 0 drives with the expert (behaviour cloning d
 with the learner, labels every visited state with info["expert_action"], aggregates, and
 re-fits. Success rates on held-out episodes are printed per round.
 
+With --teacher explorer the labels are the exploring expert's, which plans on the agent's own
+map memory (its round 0 drives with the exploring expert).
+
 Usage: python3 examples/python/dagger.py [--rounds 3] [--episodes 8] [--suite test2]
+       [--teacher expert|explorer]
 """
 
 import argparse
@@ -58,8 +62,9 @@ def main():
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=8, help="episodes collected per round")
     parser.add_argument("--suite", default="test2")
+    parser.add_argument("--teacher", default="expert", choices=["expert", "explorer"], help="who labels")
     args = parser.parse_args()
-    env = cavenav.CaveEnv(suite=args.suite)
+    env = cavenav.CaveEnv(suite=args.suite, teacher=args.teacher)
     learner = Nearest()
     for round_ in range(args.rounds + 1):
         driver = None if round_ == 0 else learner
