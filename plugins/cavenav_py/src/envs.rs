@@ -101,11 +101,10 @@ impl Envs {
         let outcome = PyArray1::from_vec(py, states.iter().map(outcome_code).collect());
         let steps = PyArray1::from_vec(py, states.iter().map(|s| s.steps as i64).collect());
         let pose = PyArray1::from_vec(py, states.iter().flat_map(|s| s.pose).collect()).reshape([n, 3])?;
-        let expert = match states.first().and_then(|s| s.expert_action) {
-            Some(_) => {
-                PyArray1::from_vec(py, states.iter().map(|s| s.expert_action.map_or(0, i64::from)).collect()).into_any()
-            }
-            None => py.None().into_bound(py),
+        let expert = if self.inner.labelled() {
+            PyArray1::from_vec(py, states.iter().map(|s| s.expert_action.map_or(0, i64::from)).collect()).into_any()
+        } else {
+            py.None().into_bound(py)
         };
         let episode = PyArray1::from_vec(py, states.iter().map(|s| s.episode).collect());
         let seed = PyArray1::from_vec(py, states.iter().map(|s| s.episode_seed).collect());

@@ -1,5 +1,6 @@
 //! Times `Envs` (stepped from outside with the expert's labels) against `EvalRun` ticks with
-//! the expert driving, at the same environment count: the cost of stepping from outside.
+//! the expert driving, at the same environment count: the cost of stepping from outside, and
+//! of copying the observations out (into kept buffers, and into new arrays as Python gets them).
 //!
 //! `cargo run --release -p cavenav_runs --example envs_timing -- 256 [random]`: with `random`,
 //! the environments get random actions and no expert labels (compare `cavenav bench --driver
@@ -76,7 +77,7 @@ fn run() -> cavenav_runs::Result<()> {
         let resets = ended(&envs);
         envs.step(&labels(&envs), &resets)?;
     }
-    let (mut stepping, mut observing, mut p1) = (0.0, 0.0, 0.0);
+    let (mut stepping, mut observing, mut fresh) = (0.0, 0.0, 0.0);
     for _ in 0..ticks {
         let actions = labels(&envs);
         let resets = ended(&envs);
@@ -87,18 +88,16 @@ fn run() -> cavenav_runs::Result<()> {
         envs.observe(&mut camera, &mut lidar)?;
         observing += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let fresh = envs.observations();
-        std::hint::black_box(&fresh);
-        drop(fresh);
-        p1 += t.elapsed().as_secs_f64();
+        std::hint::black_box(envs.observations());
+        fresh += t.elapsed().as_secs_f64();
     }
-    let (step, observe) = (stepping / ticks as f64, observing / ticks as f64);
-    println!("observations (new arrays) {:.2} ms", p1 / ticks as f64 * 1e3);
+    let ms = |total: f64| total / ticks as f64 * 1e3;
     println!(
-        "N {n}: EvalRun tick {:.2} ms; Envs step {:.2} ms + observe {:.2} ms",
+        "N {n}: EvalRun tick {:.2} ms; Envs step {:.2} ms + observe {:.2} ms (into new arrays {:.2} ms)",
         tick * 1e3,
-        step * 1e3,
-        observe * 1e3
+        ms(stepping),
+        ms(observing),
+        ms(fresh)
     );
     Ok(())
 }

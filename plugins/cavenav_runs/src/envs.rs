@@ -387,6 +387,11 @@ impl Envs {
         self.preset.lidar.rays as usize
     }
 
+    /// Whether a teacher labels every state ([`EnvOptions::labels`]).
+    pub fn labelled(&self) -> bool {
+        self.labels
+    }
+
     /// Copies every environment's camera image (`n x h x w x 3`) and LiDAR ranges divided by
     /// the max range (`n x rays`, in [0, 1]) into `camera` and `lidar`.
     pub fn observe(&self, camera: &mut [u8], lidar: &mut [f32]) -> Result<()> {
