@@ -2,7 +2,11 @@
 """The paper's fusion network in PyTorch (CPU): training-step and inference speed, for a ratio
 against cavenav's dfdx implementation (`cargo run --release -p cavenav_policy --example bench_policy`).
 
-Usage: python3 tools/bench_torch.py [--threads 2] [--steps 20] [--batch 32] [--json FILE]
+Usage: python3 tools/bench_torch.py [--config paper|fast] [--threads 2] [--steps 20] [--batch 32] [--json FILE]
+
+`--config fast` builds cavenav's `fast` model config instead (the pipeline's: the same layers
+with stride-2 convolutions, TensorFlow "same" padding 1 before and 1 after, and the previous
+action's one-hot appended to the LiDAR input, 23 values; 551,675 parameters).
 
 The network is the `paper` model config exactly: image 64x64x3 (NHWC, u8 / 255) -> Conv2D 8
 4x4 "same" (TensorFlow padding: 1 before, 2 after) ReLU -> Conv2D 16 4x4 same ReLU -> flatten
@@ -34,7 +38,12 @@ import sys
 import time
 import warnings
 
-PAPER_PARAMS = 8_415_803
+# Per model config: convolution stride, whether the previous action's one-hot is an input, and
+# the parameter count cavenav gives it.
+CONFIGS = {
+    "paper": {"stride": 1, "previous_action": False, "params": 8_415_803},
+    "fast": {"stride": 2, "previous_action": True, "params": 551_675},
+}
 IMAGE_SHAPE = (64, 64, 3)  # height, width, channels (NHWC)
 CONV_FILTERS = (8, 16)
 KERNEL = 4
@@ -74,6 +83,8 @@ def parse_args(argv):
     """Command-line options."""
     parser = _Parser(
         description="Training step and inference speed of the paper network in PyTorch (CPU).")
+    parser.add_argument("--config", choices=sorted(CONFIGS), default="paper",
+                        help="cavenav model config to build (default: paper)")
     parser.add_argument("--threads", type=positive_int, default=2,
                         help="intra-op threads, torch.set_num_threads (default 2)")
     parser.add_argument("--steps", type=positive_int, default=20,
@@ -103,19 +114,33 @@ def import_torch():
     return torch
 
 
-def flops_per_sample():
+def vector_inputs(config):
+    """Values of the vector input: the LiDAR, then the previous action's one-hot if read."""
+    return LIDAR_RAYS + (ACTIONS if CONFIGS[config]["previous_action"] else 0)
+
+
+def same_padding(size, stride):
+    """TensorFlow "same": (output size, padding before, padding after) along one axis."""
+    out = -(-size // stride)
+    total = max((out - 1) * stride + KERNEL - size, 0)
+    return out, total // 2, total - total // 2
+
+
+def flops_per_sample(config):
     """(forward, backward) FLOPs of one sample, counted as cavenav's `flops_per_sample`."""
     height, width, channels = IMAGE_SHAPE
+    stride = CONFIGS[config]["stride"]
     forward_macs = 0
     input_grad_macs = 0
     in_c = channels
     for i, out_c in enumerate(CONV_FILTERS):
-        macs = height * width * out_c * KERNEL * KERNEL * in_c  # "same", stride 1
+        height, width = same_padding(height, stride)[0], same_padding(width, stride)[0]
+        macs = height * width * out_c * KERNEL * KERNEL * in_c
         forward_macs += macs
         input_grad_macs += macs if i > 0 else 0
         in_c = out_c
     dense = []
-    width_in = LIDAR_RAYS
+    width_in = vector_inputs(config)
     for w in LIDAR_WIDTHS:
         dense.append(("lidar", width_in, w))
         width_in = w
@@ -129,8 +154,8 @@ def flops_per_sample():
     return 2 * forward_macs, 2 * (forward_macs + input_grad_macs)
 
 
-def build_network(torch):
-    """The paper's network as an `nn.Module` class (built here so torch is imported lazily)."""
+def build_network(torch, config):
+    """The config's network as an `nn.Module` (built here so torch is imported lazily)."""
     nn = torch.nn
     functional = torch.nn.functional
 
@@ -139,24 +164,26 @@ def build_network(torch):
 
         def __init__(self):
             super().__init__()
-            in_c = IMAGE_SHAPE[2]
+            height, width, in_c = IMAGE_SHAPE
+            stride = CONFIGS[config]["stride"]
             self.convs = nn.ModuleList()
+            self.pads = []
             for out_c in CONV_FILTERS:
-                self.convs.append(nn.Conv2d(in_c, out_c, KERNEL, stride=1, padding=0))
+                self.convs.append(nn.Conv2d(in_c, out_c, KERNEL, stride=stride, padding=0))
+                height, top, bottom = same_padding(height, stride)
+                width, left, right = same_padding(width, stride)
+                self.pads.append((left, right, top, bottom))
                 in_c = out_c
             self.lidar = nn.ModuleList()
-            width = LIDAR_RAYS
+            features = vector_inputs(config)
             for w in LIDAR_WIDTHS:
-                self.lidar.append(nn.Linear(width, w))
-                width = w
-            width += IMAGE_SHAPE[0] * IMAGE_SHAPE[1] * in_c
+                self.lidar.append(nn.Linear(features, w))
+                features = w
+            features += height * width * in_c
             self.head = nn.ModuleList()
             for w in (*HEAD_WIDTHS, ACTIONS):
-                self.head.append(nn.Linear(width, w))
-                width = w
-            # TensorFlow "same" for stride 1: total k - 1, half (rounded down) before.
-            total = KERNEL - 1
-            self.same_pad = (total // 2, total - total // 2) * 2  # (left, right, top, bottom)
+                self.head.append(nn.Linear(features, w))
+                features = w
             for module in self.modules():
                 if isinstance(module, (nn.Conv2d, nn.Linear)):
                     # Keras' fans: conv in*k*k / out*k*k, dense in / out; torch computes the same.
@@ -167,8 +194,8 @@ def build_network(torch):
             """Logits [B, 3] of u8 images [B, H, W, C] and normalised LiDAR [B, rays]."""
             # A permuted NHWC tensor is NCHW in channels-last memory: no copy.
             x = images_nhwc_u8.permute(0, 3, 1, 2).float().div_(255.0)
-            for conv in self.convs:
-                x = functional.relu(conv(functional.pad(x, self.same_pad)))
+            for conv, pad in zip(self.convs, self.pads):
+                x = functional.relu(conv(functional.pad(x, pad)))
             image_features = x.permute(0, 2, 3, 1).flatten(1)  # NHWC order, as Keras flattens
             y = lidar
             for layer in self.lidar:
@@ -200,10 +227,10 @@ def measure(fn, runs, warmup):
     return statistics.median(times), min(times), cpu
 
 
-def random_batch(torch, n, generator):
-    """u8 images [n, 64, 64, 3], LiDAR in [0, 0.93) (cells / 13.3) and labels 0..2."""
+def random_batch(torch, config, n, generator):
+    """u8 images [n, 64, 64, 3], vector inputs in [0, 0.93) (as bench_policy's) and labels 0..2."""
     images = torch.randint(0, 256, (n, *IMAGE_SHAPE), dtype=torch.uint8, generator=generator)
-    lidar = torch.rand((n, LIDAR_RAYS), generator=generator) * 0.93
+    lidar = torch.rand((n, vector_inputs(config)), generator=generator) * 0.93
     labels = torch.randint(0, ACTIONS, (n,), generator=generator)
     return images, lidar, labels
 
@@ -221,16 +248,18 @@ def run(args, torch):
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     generator = torch.Generator().manual_seed(args.seed + 1)
-    net = build_network(torch)
+    net = build_network(torch, args.config)
     params = sum(p.numel() for p in net.parameters())
-    if params != PAPER_PARAMS:
-        raise RuntimeError(f"the network has {params} parameters, the paper's has {PAPER_PARAMS}")
-    forward_flops, backward_flops = flops_per_sample()
+    if params != CONFIGS[args.config]["params"]:
+        raise RuntimeError(f"the network has {params} parameters, cavenav's `{args.config}` has "
+                           f"{CONFIGS[args.config]['params']}")
+    forward_flops, backward_flops = flops_per_sample(args.config)
     train_flops = forward_flops + backward_flops
     optimizer = torch.optim.SGD(net.parameters(), lr=LEARNING_RATE, momentum=0.0)
     functional = torch.nn.functional
 
     results = {
+        "config": args.config,
         "torch_version": torch.__version__,
         "threads": torch.get_num_threads(),
         "python": platform.python_version(),
@@ -245,7 +274,7 @@ def run(args, torch):
         "inference": [],
     }
 
-    images, lidar, labels = random_batch(torch, args.batch, generator)
+    images, lidar, labels = random_batch(torch, args.config, args.batch, generator)
     net.train()
 
     def train_step():
@@ -261,7 +290,7 @@ def run(args, torch):
 
     net.eval()
     for batch, runs in ((1, 4 * args.steps), (args.infer_batch, args.steps)):
-        images, lidar, _ = random_batch(torch, batch, generator)
+        images, lidar, _ = random_batch(torch, args.config, batch, generator)
 
         def predict(images=images, lidar=lidar):
             with torch.no_grad():
@@ -303,7 +332,7 @@ def print_table(results):
     peak = results["matmul_peak_gflops_1024"]
     print(f"torch {results['torch_version']} ({results['cpu_capability']}), "
           f"{results['threads']} threads, {results['cpu']}")
-    print(f"paper network: {results['parameters']:,} parameters; FLOPs per sample (cavenav's count): "
+    print(f"`{results['config']}` network: {results['parameters']:,} parameters; FLOPs per sample (cavenav's count): "
           f"{flops['forward'] / 1e6:.2f} M forward + {flops['backward'] / 1e6:.2f} M backward = "
           f"{flops['train'] / 1e6:.2f} M per training sample")
     print(f"torch.mm f32 1024^3 peak: {peak:.1f} GFLOP/s")

@@ -1,8 +1,11 @@
 //! Speed of the paper's network on this machine: GEMM peak, training step, inference.
 //!
 //! ```text
-//! cargo run --release -p cavenav_policy --example bench_policy [-- --steps 15]
+//! cargo run --release -p cavenav_policy --example bench_policy [-- --steps 15 --config fast --json FILE]
 //! ```
+//!
+//! `--json FILE` also writes the timings (`train` and `inference`: batch, median, min and CPU ms
+//! per call, samples/s), which `tools/bench_policy_turns.py` reads.
 //!
 //! FLOPs are counted as 2 per multiply-add of the matrix products
 //! ([`ModelConfig::flops_per_sample`]): forward = conv + dense products; backward = weight
@@ -94,8 +97,20 @@ fn batch_data(config: &ModelConfig, n: usize, rng: &mut ChaCha8Rng) -> (Vec<u8>,
     (images, lidar, labels)
 }
 
+/// One timing as JSON.
+fn timing(batch: usize, (median, best, cpu): (f64, f64, Option<f64>)) -> serde_json::Value {
+    serde_json::json!({
+        "batch": batch,
+        "median_ms": median * 1e3,
+        "min_ms": best * 1e3,
+        "cpu_ms": cpu.map(|c| c * 1e3),
+        "samples_per_s": batch as f64 / median,
+    })
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut steps = 15;
+    let mut json = None;
     let mut config = ModelConfig::paper();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -106,7 +121,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 config = ModelConfig::builtin(&name)
                     .ok_or_else(|| format!("no built-in config `{name}`: {:?}", ModelConfig::BUILTIN))?;
             }
-            other => return Err(format!("unknown argument `{other}` (use --steps N, --config NAME)").into()),
+            "--json" => json = Some(args.next().ok_or("--json needs a file")?),
+            other => {
+                return Err(format!("unknown argument `{other}` (use --steps N, --config NAME, --json FILE)").into())
+            }
         }
     }
     let threads = rayon::current_num_threads();
@@ -128,6 +146,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let train = TrainConfig::default();
+    let (mut train_timings, mut inference_timings) = (Vec::new(), Vec::new());
 
     for batch in [32, 1] {
         let (images, lidar, labels) = batch_data(&config, batch, &mut rng);
@@ -141,6 +160,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(e) = failure {
             return Err(e.into());
         }
+        train_timings.push(timing(batch, (median, best, cpu)));
         let step_flops = (flops.forward + flops.backward) as f64 * batch as f64;
         println!(
             "train step, batch {batch:>3}: median {:7.2} ms (min {:7.2}{}), {:7.1} samples/s, {:5.1} GFLOP/s",
@@ -164,6 +184,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(e) = failure {
             return Err(e.into());
         }
+        inference_timings.push(timing(batch, (median, best, cpu)));
         println!(
             "inference,  batch {batch:>3}: median {:7.2} ms (min {:7.2}{}), {:7.1} samples/s, {:5.1} GFLOP/s",
             median * 1e3,
@@ -172,6 +193,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             batch as f64 / median,
             flops.forward as f64 * batch as f64 / median / 1e9
         );
+    }
+    if let Some(path) = json {
+        let results = serde_json::json!({
+            "config": config.name,
+            "threads": threads,
+            "parameters": net.num_params(),
+            "train": train_timings,
+            "inference": inference_timings,
+        });
+        std::fs::write(&path, serde_json::to_string_pretty(&results)?).map_err(|e| format!("--json {path}: {e}"))?;
+        println!("wrote {path}");
     }
     Ok(())
 }

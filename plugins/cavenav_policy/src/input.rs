@@ -319,21 +319,51 @@ impl InputRows {
         self.image_len * pixel + 4 * self.vector_len
     }
 
-    /// Appends sample `i` of `other` (rows of the same layout); false if there is no such
-    /// sample or the layouts differ.
-    pub fn push_sample_of(&mut self, other: &InputRows, i: usize) -> bool {
-        if i >= other.len || (self.image_len, self.vector_len) != (other.image_len, other.vector_len) {
-            return false;
+    /// Bytes of one sample's image (its values as [`InputRows::image_bytes`] gives them).
+    pub fn image_sample_bytes(&self) -> usize {
+        match self.images {
+            ImageRows::U8(_) => self.image_len,
+            ImageRows::F32(_) => 4 * self.image_len,
         }
-        let (a, b) = (i * self.image_len, (i + 1) * self.image_len);
-        match (&mut self.images, &other.images) {
-            (ImageRows::U8(out), ImageRows::U8(v)) => out.extend_from_slice(&v[a..b]),
-            (ImageRows::F32(out), ImageRows::F32(v)) => out.extend_from_slice(&v[a..b]),
-            _ => return false,
+    }
+
+    /// The image values of every sample, back to back, as bytes: u8 pixels, or f32 values in
+    /// the machine's byte order.
+    pub fn image_bytes(&self) -> &[u8] {
+        match &self.images {
+            ImageRows::U8(v) => v,
+            ImageRows::F32(v) => bytemuck::cast_slice(v),
         }
-        self.vector.extend_from_slice(&other.vector[i * self.vector_len..(i + 1) * self.vector_len]);
+    }
+
+    /// The vector values of every sample, `[len, vector values]`.
+    pub fn vectors(&self) -> &[f32] {
+        &self.vector
+    }
+
+    /// Appends one sample: `vector` (the layout's vector values, which it must hold) and an
+    /// image that `image` writes, as [`InputRows::image_bytes`] holds it, into a buffer of
+    /// [`InputRows::image_sample_bytes`]. Nothing is appended when `image` fails.
+    pub fn push_with<E>(&mut self, vector: &[f32], image: impl FnOnce(&mut [u8]) -> Result<(), E>) -> Result<(), E> {
+        debug_assert_eq!(vector.len(), self.vector_len, "vector values of a sample");
+        let (a, b) = (self.len * self.image_len, (self.len + 1) * self.image_len);
+        let written = match &mut self.images {
+            ImageRows::U8(v) => {
+                v.resize(b, 0);
+                image(&mut v[a..b])
+            }
+            ImageRows::F32(v) => {
+                v.resize(b, 0.0);
+                image(bytemuck::cast_slice_mut(&mut v[a..b]))
+            }
+        };
+        if written.is_err() {
+            self.truncate(self.len);
+            return written;
+        }
+        self.vector.extend_from_slice(vector);
         self.len += 1;
-        true
+        Ok(())
     }
 
     /// The samples as the network's input batch.
@@ -460,9 +490,18 @@ mod tests {
         let short = [FeatureValue::F32(&lidar[..1]), FeatureValue::U8(&camera), FeatureValue::U8(&count)];
         let e = layout.push(&mut rows, &short, Action::Left).unwrap_err().to_string();
         assert!(e.contains("`lidar`") && rows.len() == 2, "{e}");
+        // A sample rebuilt from the bytes and values of another is the same; a failed image
+        // appends nothing.
         let mut copy = InputRows::new(&layout);
-        assert!(copy.push_sample_of(&rows, 1) && !copy.push_sample_of(&rows, 2));
-        assert_eq!(copy.batch().lidar, &rows.batch().lidar[6..]);
+        let (bytes, n) = (rows.image_sample_bytes(), rows.vectors().len() / rows.len());
+        let image = |buf: &mut [u8]| {
+            buf.copy_from_slice(&rows.image_bytes()[bytes..]);
+            Ok::<_, ()>(())
+        };
+        copy.push_with(&rows.vectors()[n..], image).unwrap();
+        assert!(copy.push_with(&rows.vectors()[..n], |_| Err(())).is_err());
+        assert_eq!((copy.len(), copy.batch().lidar), (1, &rows.batch().lidar[6..]));
+        assert!(matches!(copy.batch().images, ImageData::U8([7, 9])));
         rows.truncate(1);
         assert_eq!(rows.batch().lidar.len(), 6);
         let other = self::layout(false);

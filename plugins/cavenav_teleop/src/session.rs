@@ -22,6 +22,7 @@ use cavenav_core::{
 use cavenav_judge::EpisodeLog;
 use cavenav_policy::{Checkpoint, PolicyModel, PolicyNet};
 use cavenav_recorder::{Dataset, DatasetError, DatasetInfo, DatasetWriter, Recorder, RecorderPlugin, Recording};
+use cavenav_train::TrainError;
 use cavenav_world::{spawn_environments, start_next_episodes, EpisodePlan, Suite};
 
 use crate::{
@@ -232,7 +233,7 @@ impl TeleopSession {
         let writer = DatasetWriter::create_or_append(&data, &info).map_err(dataset_error)?;
         let (initial, training) = match existed {
             true => read_existing(&data, driver, model.net())?,
-            false => ((0, 0), TrainingSet::new(model.net().inputs())),
+            false => ((0, 0), TrainingSet::new(model.net().inputs(), &data).map_err(|e| training_error(&data, e))?),
         };
         app.add_plugins(RecorderPlugin::new(writer).map_err(dataset_error)?);
         app.add_plugins(TeleopPlugin);
@@ -559,7 +560,13 @@ impl TeleopSession {
             return;
         }
         let snapshot = match self.app.world().get_resource::<TrainingSet>() {
-            Some(set) if !set.is_empty() => set.snapshot(),
+            Some(set) if !set.is_empty() => match set.snapshot() {
+                Ok(frames) => frames,
+                Err(e) => {
+                    self.notice(format!("the frames could not be copied for training: {e}"));
+                    return;
+                }
+            },
             _ => {
                 self.notice("nothing to train on yet: press R and drive to record");
                 return;
@@ -688,10 +695,13 @@ fn read_existing(
     let dataset = Dataset::open(dir).map_err(|source| SessionError::Dataset { dir: dir.to_path_buf(), source })?;
     let counts = (dataset.len() as u64, dataset.total_frames());
     let training = match driver {
-        SessionDriver::Person if !dataset.is_empty() => TrainingSet::load(&dataset, net.inputs()).map_err(|e| {
-            SessionError::Dataset { dir: dir.to_path_buf(), source: DatasetError::Recorder(e.to_string()) }
-        })?,
-        _ => TrainingSet::new(net.inputs()),
+        SessionDriver::Person if !dataset.is_empty() => TrainingSet::load(&dataset, net.inputs()),
+        _ => TrainingSet::new(net.inputs(), dir),
     };
-    Ok((counts, training))
+    Ok((counts, training.map_err(|e| training_error(dir, e))?))
+}
+
+/// A training set that cannot be read or kept, as an error of the session's dataset.
+fn training_error(dir: &Path, e: TrainError) -> SessionError {
+    SessionError::Dataset { dir: dir.to_path_buf(), source: DatasetError::Recorder(e.to_string()) }
 }

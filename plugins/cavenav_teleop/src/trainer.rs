@@ -7,6 +7,7 @@
 //! plugin's included. An epoch is deterministic: the same frames, weights, seed and round give
 //! bit-identical weights.
 
+use std::path::Path;
 use std::sync::mpsc::{self, Receiver, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -15,11 +16,11 @@ use bevy_ecs::prelude::{Entity, Resource};
 use cavenav_core::{Action, FeatureValue, Silent};
 use cavenav_policy::{InputLayout, PolicyError, PolicyNet};
 use cavenav_recorder::Dataset;
-use cavenav_train::{train_epoch, EpochPlan, FrameCache, Frames, LrSchedule, Split, TrainError};
+use cavenav_train::{train_epoch, EpochPlan, Frames, LrSchedule, Split, TrainError};
 
 /// Every frame recorded for training so far (the paper's in-memory dataset), as the network's
 /// inputs.
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Debug)]
 pub struct TrainingSet {
     frames: Frames,
     layout: InputLayout,
@@ -29,15 +30,15 @@ pub struct TrainingSet {
 }
 
 impl TrainingSet {
-    /// No frame yet, for a network whose inputs `layout` describes.
-    pub fn new(layout: &InputLayout) -> Self {
-        Self { frames: Frames::new(layout), layout: layout.clone(), last: Vec::new() }
+    /// No frame yet, for a network whose inputs `layout` describes; the images go to a
+    /// temporary file in `dir` (the session's dataset folder) when it can hold one.
+    pub fn new(layout: &InputLayout, dir: &Path) -> Result<Self, TrainError> {
+        Ok(Self { frames: Frames::new(layout, Some(dir))?, layout: layout.clone(), last: Vec::new() })
     }
 
     /// Every readable frame of `dataset`, as `layout` reads them.
     pub fn load(dataset: &Dataset, layout: &InputLayout) -> Result<Self, TrainError> {
-        let mut cache = FrameCache::default();
-        let frames = cache.load(std::slice::from_ref(dataset), layout, &Silent)?.clone();
+        let frames = Frames::load(std::slice::from_ref(dataset), layout, &Silent)?;
         Ok(Self { frames, layout: layout.clone(), last: Vec::new() })
     }
 
@@ -54,7 +55,7 @@ impl TrainingSet {
         (episode, step): (u64, u64),
         values: &[FeatureValue<'_>],
         action: Action,
-    ) -> Result<(), PolicyError> {
+    ) -> Result<(), TrainError> {
         let slot = self.last.iter().position(|l| l.0 == agent);
         let previous = match slot.map(|i| self.last[i]) {
             Some((_, e, s, a)) if e == episode && s + 1 == step => a,
@@ -81,8 +82,8 @@ impl TrainingSet {
     }
 
     /// The frames so far, for a training press (a copy: recording goes on meanwhile).
-    pub fn snapshot(&self) -> Frames {
-        self.frames.clone()
+    pub fn snapshot(&self) -> Result<Frames, TrainError> {
+        self.frames.try_clone()
     }
 }
 
@@ -259,7 +260,7 @@ mod tests {
     }
 
     fn data(net: &PolicyNet, n: usize) -> TrainingSet {
-        let mut set = TrainingSet::new(net.inputs());
+        let mut set = TrainingSet::new(net.inputs(), &std::env::temp_dir()).unwrap();
         for i in 0..n {
             let image: Vec<u8> = (0..48).map(|p| ((p * 7 + i * 13) % 256) as u8).collect();
             let lidar = [i as f32 % 5.0, 2.0, 12.4];
@@ -274,14 +275,14 @@ mod tests {
         let net = tiny();
         let mut set = data(&net, 5);
         assert_eq!(set.len(), 5);
-        assert_eq!(set.snapshot().labels, [0, 1, 2, 0, 1]);
+        assert_eq!(set.snapshot().unwrap().labels, [0, 1, 2, 0, 1]);
         assert!(set.push(Entity::PLACEHOLDER, (0, 5), &[FeatureValue::U8(&[0; 3])], Action::Left).is_err());
     }
 
     #[test]
     fn a_press_is_deterministic_and_learns() {
         let base = tiny();
-        let frames = data(&base, 60).snapshot();
+        let frames = data(&base, 60).snapshot().unwrap();
         let settings = TrainSettings { learning_rate: 0.05, seed: 3 };
         let run = || {
             let mut net = base.clone();
@@ -303,12 +304,12 @@ mod tests {
     #[test]
     fn background_training_matches_the_foreground() {
         let net = tiny();
-        let frames = data(&net, 20).snapshot();
+        let frames = data(&net, 20).snapshot().unwrap();
         let settings = TrainSettings::default();
         let mut expected = net.clone();
         train_press(&mut expected, &frames, settings, 1).unwrap();
         let mut trainer = BackgroundTrainer::new();
-        assert!(trainer.start(1, &net, frames.clone(), settings));
+        assert!(trainer.start(1, &net, frames.try_clone().unwrap(), settings));
         assert!(!trainer.start(2, &net, frames, settings), "one press at a time");
         assert_eq!(trainer.running().map(|r| r.0), Some(1));
         let (round, result) = trainer.wait().unwrap();

@@ -92,17 +92,18 @@ pub struct Batch {
 impl Batch {
     /// Empty buffers for the frames' layout.
     pub fn for_frames(frames: &Frames) -> Self {
-        Self { rows: frames.rows.empty_like(), labels: Vec::new() }
+        Self { rows: frames.empty_rows(), labels: Vec::new() }
     }
 
     /// Gathers the frames `indices` (which must exist in `frames`).
-    pub fn fill(&mut self, frames: &Frames, indices: &[usize]) {
+    pub fn fill(&mut self, frames: &Frames, indices: &[usize]) -> Result<(), TrainError> {
         self.rows.clear();
         self.labels.clear();
         for &i in indices {
-            self.rows.push_sample_of(&frames.rows, i);
+            frames.gather(i, &mut self.rows)?;
             self.labels.push(usize::from(frames.labels[i]));
         }
+        Ok(())
     }
 
     /// The gathered inputs.
@@ -172,7 +173,7 @@ pub fn train_epoch(
     let (mut batch, mut loss_sum, mut correct, mut seen) = (Batch::for_frames(frames), 0.0f64, 0usize, 0usize);
     let mut window_sum = (0.0f64, 0usize);
     for (step, indices) in order.chunks(batch_size).enumerate() {
-        batch.fill(frames, indices);
+        batch.fill(frames, indices).inspect_err(|_| progress.finish())?;
         optimiser.learning_rate = plan.schedule.at(plan.lr, (plan.epoch - 1) * steps + step, total_steps);
         let stats = net.train_step(&batch.input(), &batch.labels, &optimiser).map_err(|e| {
             progress.finish();
@@ -219,7 +220,7 @@ pub fn validate(net: &PolicyNet, frames: &Frames, indices: &[usize]) -> Result<O
     }
     let (mut batch, mut loss, mut correct) = (Batch::for_frames(frames), 0.0f64, 0usize);
     for chunk in indices.chunks(EVAL_BATCH) {
-        batch.fill(frames, chunk);
+        batch.fill(frames, chunk)?;
         let probs = net.predict(&batch.input())?;
         for (i, &label) in batch.labels.iter().enumerate() {
             loss -= f64::from(probs.row(i)[label].max(f32::MIN_POSITIVE)).ln();
@@ -255,7 +256,7 @@ mod tests {
 
     fn frames(episodes: &[(u64, usize)]) -> Frames {
         let layout = layout();
-        let mut f = Frames::new(&layout);
+        let mut f = Frames::new(&layout, None).unwrap();
         for &(episode, len) in episodes {
             for t in 0..len {
                 let (image, lidar) = ([t as u8, episode as u8], [t as f32]);
@@ -307,12 +308,12 @@ mod tests {
     fn batches_gather_the_frames_asked_for() {
         let f = frames(&[(3, 2), (5, 2)]);
         let mut b = Batch::for_frames(&f);
-        b.fill(&f, &[3, 0]);
+        b.fill(&f, &[3, 0]).unwrap();
         let input = b.input();
         assert!(matches!(input.images, ImageData::U8(px) if px == [1, 5, 0, 3]), "{input:?}");
         assert_eq!(input.lidar, [1.0, 0.0]);
         assert_eq!(b.labels, [1, 0]);
-        b.fill(&f, &[1]);
+        b.fill(&f, &[1]).unwrap();
         assert_eq!((b.input().images.len(), b.labels.len()), (2, 1), "buffers are reset");
     }
 

@@ -21,6 +21,16 @@ pub enum TrainError {
         /// Memory they take.
         gigabytes: f64,
     },
+    /// The temporary file that holds the frames' images failed.
+    #[error("the training frames' temporary file in {dir}: cannot {what}: {source}")]
+    Spool {
+        /// Its folder.
+        dir: String,
+        /// What failed.
+        what: String,
+        /// The system's error.
+        source: std::io::Error,
+    },
     /// A frame without an action label.
     #[error("{chunk}: frame {frame} has no label")]
     NoLabel {

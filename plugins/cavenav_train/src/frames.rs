@@ -1,12 +1,14 @@
-//! The frames training learns from, held in memory as the network's inputs, and a cache that
-//! lets a later load of grown datasets read only the episodes appended since.
+//! The frames training learns from, as the network's inputs (their images in a temporary
+//! file), and a cache that lets a later load of grown datasets read only the episodes appended
+//! since.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use cavenav_core::{Action, FeatureSpec, FeatureValue, Progress};
-use cavenav_policy::{InputLayout, InputRows, PolicyError};
+use cavenav_policy::{InputLayout, InputRows};
 use cavenav_recorder::Dataset;
 
+use crate::spool::Spool;
 use crate::TrainError;
 
 /// Bits of a frame's episode key that hold the episode's index in its dataset (the dataset's
@@ -40,39 +42,50 @@ impl FrameCache {
         layout: &InputLayout,
         progress: &dyn Progress,
     ) -> Result<&Frames, TrainError> {
-        let (mut frames, read) = match self.loaded.take() {
-            Some(Loaded { frames, layout: cached, read }) if cached == *layout && extends(&read, datasets) => {
-                (frames, read)
-            }
-            _ => (Frames::new(layout), Vec::new()),
-        };
-        let done = |d: usize| read.get(d).map_or(0, |r: &(PathBuf, usize)| r.1);
-        let more: u64 = datasets
-            .iter()
-            .enumerate()
-            .map(|(d, dataset)| dataset.episodes()[done(d)..].iter().map(|e| e.length).sum::<u64>())
-            .sum();
-        frames.reserve(more)?;
-        progress.start("loading", more);
-        let mut loaded = 0;
-        for (d, dataset) in datasets.iter().enumerate() {
-            // Episode keys are unique across datasets: the dataset's position in the high bits.
-            frames.load_one(dataset, done(d), (d as u64) << EPISODE_KEY_BITS, layout, progress, &mut loaded)?;
-        }
-        progress.finish();
-        let read = datasets.iter().map(|d| (d.dir().to_path_buf(), d.len())).collect();
-        let episodes: usize = datasets.iter().map(Dataset::len).sum();
-        if frames.labels.is_empty() {
-            return Err(TrainError::NoFrames {
-                datasets: datasets.iter().map(|d| d.dir().display().to_string()).collect::<Vec<_>>().join(", "),
-                skipped: frames.skipped,
-            });
-        }
-        if frames.skipped > 0 {
-            progress.warn(&format!("{} of {episodes} episodes skipped (unreadable chunks)", frames.skipped));
-        }
-        Ok(&self.loaded.insert(Loaded { frames, layout: layout.clone(), read }).frames)
+        let loaded = load(self.loaded.take(), datasets, layout, progress)?;
+        Ok(&self.loaded.insert(loaded).frames)
     }
+}
+
+/// The frames of `datasets`, read afresh or by extending `cached`'s (see [`FrameCache::load`]).
+fn load(
+    cached: Option<Loaded>,
+    datasets: &[Dataset],
+    layout: &InputLayout,
+    progress: &dyn Progress,
+) -> Result<Loaded, TrainError> {
+    let (mut frames, read) = match cached {
+        Some(Loaded { frames, layout: cached, read }) if cached == *layout && extends(&read, datasets) => {
+            (frames, read)
+        }
+        _ => (Frames::new(layout, datasets.first().map(Dataset::dir))?, Vec::new()),
+    };
+    let done = |d: usize| read.get(d).map_or(0, |r: &(PathBuf, usize)| r.1);
+    let more: u64 = datasets
+        .iter()
+        .enumerate()
+        .map(|(d, dataset)| dataset.episodes()[done(d)..].iter().map(|e| e.length).sum::<u64>())
+        .sum();
+    frames.reserve(more)?;
+    progress.start("loading", more);
+    let mut loaded = 0;
+    for (d, dataset) in datasets.iter().enumerate() {
+        // Episode keys are unique across datasets: the dataset's position in the high bits.
+        frames.load_one(dataset, done(d), (d as u64) << EPISODE_KEY_BITS, layout, progress, &mut loaded)?;
+    }
+    progress.finish();
+    let read = datasets.iter().map(|d| (d.dir().to_path_buf(), d.len())).collect();
+    let episodes: usize = datasets.iter().map(Dataset::len).sum();
+    if frames.labels.is_empty() {
+        return Err(TrainError::NoFrames {
+            datasets: datasets.iter().map(|d| d.dir().display().to_string()).collect::<Vec<_>>().join(", "),
+            skipped: frames.skipped,
+        });
+    }
+    if frames.skipped > 0 {
+        progress.warn(&format!("{} of {episodes} episodes skipped (unreadable chunks)", frames.skipped));
+    }
+    Ok(Loaded { frames, layout: layout.clone(), read })
 }
 
 /// Whether `datasets` are the ones `read` lists, in the same order, with every one but the
@@ -86,11 +99,17 @@ fn extends(read: &[(PathBuf, usize)], datasets: &[Dataset]) -> bool {
 
 /// Frames as the network's inputs (see [`InputLayout`]: u8 images as recorded, vector
 /// features divided by their normalisers, then the previous applied action one-hot when the
-/// network reads it), their labels, and the episode of each frame.
-#[derive(Clone, Debug)]
+/// network reads it), their labels, and the episode of each frame. The images, nearly all of
+/// the bytes, are kept in an anonymous temporary file and read back batch by batch
+/// ([`Frames::gather`]), so memory does not grow with them: beside the first dataset when its
+/// folder is writable, else in the system's temporary folder (`TMPDIR`).
+#[derive(Debug)]
 pub struct Frames {
-    /// The network's input rows, one sample per frame.
-    pub rows: InputRows,
+    /// Empty rows of the layout, for batches and episodes to fill.
+    empty: InputRows,
+    images: Spool,
+    vectors: Vec<f32>,
+    vector_len: usize,
     /// Each frame's label: the action to learn (the expert's, where the data have it).
     pub labels: Vec<u8>,
     /// Each frame's episode key (unique across the datasets loaded together).
@@ -100,9 +119,38 @@ pub struct Frames {
 }
 
 impl Frames {
-    /// No frame yet, for `layout`.
-    pub fn new(layout: &InputLayout) -> Self {
-        Self { rows: InputRows::new(layout), labels: Vec::new(), episode_of: Vec::new(), skipped: 0 }
+    /// No frame yet, for `layout`, with the images' file in `dir` when it can hold one, else
+    /// in the system's temporary folder.
+    pub fn new(layout: &InputLayout, dir: Option<&Path>) -> Result<Self, TrainError> {
+        let empty = InputRows::new(layout);
+        let images = Spool::create(dir, empty.image_sample_bytes())?;
+        let vector_len = layout.vector_len();
+        Ok(Self {
+            empty,
+            images,
+            vectors: Vec::new(),
+            vector_len,
+            labels: Vec::new(),
+            episode_of: Vec::new(),
+            skipped: 0,
+        })
+    }
+
+    /// Every readable frame of `datasets` as `layout` reads them (see [`FrameCache::load`]).
+    pub fn load(datasets: &[Dataset], layout: &InputLayout, progress: &dyn Progress) -> Result<Self, TrainError> {
+        load(None, datasets, layout, progress).map(|loaded| loaded.frames)
+    }
+
+    /// A copy (its images in a file of their own, beside these).
+    pub fn try_clone(&self) -> Result<Self, TrainError> {
+        Ok(Self {
+            empty: self.empty.clone(),
+            images: self.images.try_clone()?,
+            vectors: self.vectors.clone(),
+            labels: self.labels.clone(),
+            episode_of: self.episode_of.clone(),
+            ..*self
+        })
     }
 
     /// Appends one frame: its feature values (in `layout`'s order), the action applied at the
@@ -114,11 +162,32 @@ impl Frames {
         previous: Action,
         label: Action,
         episode: u64,
-    ) -> Result<(), PolicyError> {
-        layout.push(&mut self.rows, values, previous)?;
-        self.labels.push(label.label());
-        self.episode_of.push(episode);
+    ) -> Result<(), TrainError> {
+        let mut rows = self.empty.empty_like();
+        layout.push(&mut rows, values, previous)?;
+        self.append(&rows, &[label.label()], episode)
+    }
+
+    /// Appends the frames `rows` (of this layout) of one episode, with their labels.
+    fn append(&mut self, rows: &InputRows, labels: &[u8], episode: u64) -> Result<(), TrainError> {
+        debug_assert_eq!(rows.len(), labels.len());
+        self.images.append(rows.image_bytes())?;
+        self.vectors.extend_from_slice(rows.vectors());
+        self.labels.extend_from_slice(labels);
+        self.episode_of.extend(std::iter::repeat_n(episode, labels.len()));
         Ok(())
+    }
+
+    /// Empty rows of these frames' layout, for [`Frames::gather`] to fill.
+    pub fn empty_rows(&self) -> InputRows {
+        self.empty.empty_like()
+    }
+
+    /// Appends frame `i` (which must exist) to `rows` (of these frames' layout, see
+    /// [`Frames::empty_rows`]).
+    pub fn gather(&self, i: usize, rows: &mut InputRows) -> Result<(), TrainError> {
+        let n = self.vector_len;
+        rows.push_with(&self.vectors[i * n..(i + 1) * n], |buf| self.images.read(i, buf))
     }
 
     /// Appends the frames of one dataset's episodes from position `from` on; they get the keys
@@ -132,7 +201,8 @@ impl Frames {
         progress: &dyn Progress,
         loaded: &mut u64,
     ) -> Result<(), TrainError> {
-        for (i, record) in dataset.episodes().iter().enumerate().skip(from) {
+        let (mut rows, mut labels) = (self.empty_rows(), Vec::new());
+        'episodes: for (i, record) in dataset.episodes().iter().enumerate().skip(from) {
             let episode = match dataset.load_episode(i) {
                 Ok(episode) => episode,
                 Err(e) => {
@@ -145,7 +215,8 @@ impl Frames {
             };
             *loaded += episode.len() as u64;
             progress.update(*loaded, None);
-            let first = self.len();
+            rows.clear();
+            labels.clear();
             let mut values: Vec<FeatureValue<'_>> = Vec::with_capacity(layout.specs().len());
             let mut previous = (i64::MIN, Action::default());
             for t in 0..episode.len() {
@@ -158,7 +229,6 @@ impl Frames {
                     non_finite(layout.specs(), &values).map(|(name, k, v)| format!("{name}[{k}] = {v}"))
                 };
                 if let Some(problem) = problem {
-                    self.truncate(first);
                     self.skipped += 1;
                     let chunk = dataset.dir().join(&record.chunk);
                     progress.warn(&format!(
@@ -166,7 +236,7 @@ impl Frames {
                         record.episode_index,
                         chunk.display(),
                     ));
-                    break;
+                    continue 'episodes;
                 }
                 // The action applied at the previous frame: the reset value at an episode's start.
                 let before = if previous.0 + 1 == frame_index { previous.1 } else { Action::default() };
@@ -174,18 +244,21 @@ impl Frames {
                     chunk: dataset.dir().join(&record.chunk).display().to_string(),
                     frame: frame_index,
                 })?;
-                self.push(layout, &values, before, target, key_base + record.episode_index)?;
+                layout.push(&mut rows, &values, before)?;
+                labels.push(target.label());
                 previous = (frame_index, episode.actions()[t]);
             }
+            self.append(&rows, &labels, key_base + record.episode_index)?;
         }
         Ok(())
     }
 
-    /// Reserves room for `more` frames, or says how much memory that takes.
+    /// Reserves memory for `more` frames' labels and vectors, or says how much that takes.
     fn reserve(&mut self, more: u64) -> Result<(), TrainError> {
         let total = usize::try_from(more).unwrap_or(usize::MAX);
-        let bytes = total.saturating_mul(self.rows.sample_bytes() + 9);
-        let reserved = self.rows.try_reserve(total)
+        let vector = total.saturating_mul(self.vector_len);
+        let bytes = vector.saturating_mul(4).saturating_add(total.saturating_mul(9));
+        let reserved = self.vectors.try_reserve_exact(vector).is_ok()
             && self.labels.try_reserve_exact(total).is_ok()
             && self.episode_of.try_reserve_exact(total).is_ok();
         if !reserved {
@@ -204,13 +277,6 @@ impl Frames {
         self.labels.is_empty()
     }
 
-    /// Keeps the first `n` frames.
-    fn truncate(&mut self, n: usize) {
-        self.rows.truncate(n);
-        self.labels.truncate(n);
-        self.episode_of.truncate(n);
-    }
-
     /// The episodes that have frames, ascending.
     pub fn episodes(&self) -> Vec<u64> {
         let mut episodes = self.episode_of.clone();
@@ -227,4 +293,45 @@ fn non_finite<'a>(specs: &'a [FeatureSpec], values: &[FeatureValue<'_>]) -> Opti
         FeatureValue::F32(v) => v.iter().position(|x| !x.is_finite()).map(|k| (spec.name.as_str(), k, v[k])),
         FeatureValue::U8(_) => None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cavenav_core::{Dtype, FeatureKind};
+    use cavenav_policy::{ImageData, ModelConfig};
+
+    #[test]
+    fn f32_images_come_back_from_the_file_as_pushed() {
+        let config = ModelConfig {
+            image_height: 1,
+            image_width: 1,
+            image_channels: 2,
+            lidar_rays: 1,
+            conv_filters: vec![],
+            ..ModelConfig::paper()
+        };
+        let specs = [
+            FeatureSpec::new("camera", vec![1, 1, 2], Dtype::F32, FeatureKind::Image, 2.0),
+            FeatureSpec::new("lidar", vec![1], Dtype::F32, FeatureKind::Vector, 1.0),
+        ];
+        let layout = InputLayout::new(&config, &specs).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut frames = Frames::new(&layout, Some(dir.path())).unwrap();
+        for t in 0..3 {
+            let (image, lidar) = ([t as f32, -1.5], [10.0 + t as f32]);
+            frames
+                .push(&layout, &[FeatureValue::F32(&image), FeatureValue::F32(&lidar)], Action::Left, Action::Right, 7)
+                .unwrap();
+        }
+        let copy = frames.try_clone().unwrap();
+        let mut rows = copy.empty_rows();
+        copy.gather(2, &mut rows).unwrap();
+        frames.gather(0, &mut rows).unwrap();
+        let batch = rows.batch();
+        // Images divided by their normaliser on the way in; the vector is the LiDAR value.
+        assert!(matches!(batch.images, ImageData::F32(v) if v == [1.0, -0.75, 0.0, -0.75]), "{batch:?}");
+        assert_eq!(batch.lidar, [12.0, 10.0]);
+        assert_eq!((copy.episodes(), copy.labels), (vec![7], vec![2, 2, 2]));
+    }
 }
