@@ -256,6 +256,7 @@ impl Frames {
     /// Reserves memory for `more` frames' labels and vectors, or says how much that takes.
     fn reserve(&mut self, more: u64) -> Result<(), TrainError> {
         let total = usize::try_from(more).unwrap_or(usize::MAX);
+        self.images.plan(total);
         let vector = total.saturating_mul(self.vector_len);
         let bytes = vector.saturating_mul(4).saturating_add(total.saturating_mul(9));
         let reserved = self.vectors.try_reserve_exact(vector).is_ok()

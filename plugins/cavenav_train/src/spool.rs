@@ -18,6 +18,8 @@ pub(crate) struct Spool {
     dir: PathBuf,
     record: usize,
     len: usize,
+    /// Records the current load will hold in all, for messages.
+    planned: usize,
 }
 
 impl Spool {
@@ -34,7 +36,7 @@ impl Spool {
             what: String::from("create it"),
             source,
         })?;
-        Ok(Self { file, dir, record, len: 0 })
+        Ok(Self { file, dir, record, len: 0, planned: 0 })
     }
 
     /// A copy, in a file of its own in the same folder.
@@ -45,11 +47,16 @@ impl Spool {
         let copied = from.seek(SeekFrom::Start(0)).and_then(|_| std::io::copy(&mut from.take(bytes), &mut copy.file));
         copied.map_err(|source| TrainError::Spool {
             dir: self.dir.display().to_string(),
-            what: format!("copy {:.2} GB", bytes as f64 / 1e9),
+            what: format!("copy {}", size(bytes as usize)),
             source,
         })?;
         copy.len = self.len;
         Ok(copy)
+    }
+
+    /// Says that `more` records are on their way (for the message if they do not fit).
+    pub(crate) fn plan(&mut self, more: usize) {
+        self.planned = self.len.saturating_add(more);
     }
 
     /// Appends the records in `bytes` (a whole number of them).
@@ -60,7 +67,10 @@ impl Spool {
             self.file.seek(SeekFrom::Start((self.len * self.record) as u64)).and_then(|_| self.file.write_all(bytes));
         written.map_err(|source| TrainError::Spool {
             dir: self.dir.display().to_string(),
-            what: format!("write {:.2} GB for {} frames", ((self.len + n) * self.record) as f64 / 1e9, self.len + n),
+            what: {
+                let frames = self.planned.max(self.len + n);
+                format!("write the images of {frames} frames ({})", size(frames * self.record))
+            },
             source,
         })?;
         self.len += n;
@@ -75,6 +85,14 @@ impl Spool {
             what: format!("read frame {i} back"),
             source,
         })
+    }
+}
+
+/// `bytes` in MB or GB.
+fn size(bytes: usize) -> String {
+    match bytes as f64 {
+        b if b >= 1e9 => format!("{:.1} GB", b / 1e9),
+        b => format!("{:.1} MB", b / 1e6),
     }
 }
 
