@@ -15,7 +15,8 @@ then PyTorch, so a change in the host's load hits both; the ratio is taken withi
 (cavenav's samples/s over PyTorch's; above 1: cavenav is faster) and its median and range over
 the rounds are printed for the batch-32 training step and batch-1 and batch-64 inference.
 
-Exits 2 when the bench binary or torch is missing (saying how to get them), 1 when a run fails.
+Exits 2 when the bench binary or torch is missing (saying how to get them), 1 when a run fails or
+the --json folder is missing or not writable (checked before any run).
 """
 
 import argparse
@@ -28,7 +29,7 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from bench_torch import positive_int  # noqa: E402 (torch itself is imported only by its runs)
+from bench_torch import json_writable, positive_int, write_json  # noqa: E402 (torch itself is imported only by its runs)
 
 ROOT = os.path.dirname(HERE)
 DEFAULT_BENCH = os.path.join(ROOT, "target", "release", "examples", "bench_policy")
@@ -84,6 +85,8 @@ def main(argv=None):
         print(f"error: no bench binary at {args.bench}; build it with\n"
               "    cargo build --release -p cavenav_policy --example bench_policy", file=sys.stderr)
         return 2
+    if args.json and not json_writable(args.json):
+        return 1
     env = dict(os.environ, RAYON_NUM_THREADS=str(args.threads), OMP_NUM_THREADS=str(args.threads))
     torch_script = os.path.join(HERE, "bench_torch.py")
     rounds = {c: [] for c in args.configs}
@@ -114,13 +117,7 @@ def main(argv=None):
             summary[config][what] = {"ratios": ratios, "cavenav_samples_per_s": [o[0] for o in ours],
                                      "torch_samples_per_s": [t[0] for t in theirs]}
     if args.json:
-        try:
-            with open(args.json, "w", encoding="utf-8") as out:
-                json.dump({"threads": args.threads, "rounds": rounds, "summary": summary}, out, indent=2)
-        except OSError as err:
-            print(f"error: cannot write --json {args.json}: {err}", file=sys.stderr)
-            return 1
-        print(f"wrote {args.json}")
+        return write_json(args.json, {"threads": args.threads, "rounds": rounds, "summary": summary})
     return 0
 
 

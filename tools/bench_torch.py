@@ -350,24 +350,35 @@ def print_table(results):
 def main(argv=None):
     """Entry point; returns the exit code."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    if args.json:
-        directory = os.path.dirname(os.path.abspath(args.json))
-        if not os.path.isdir(directory) or not os.access(directory, os.W_OK):
-            print(f"error: --json {args.json}: directory {directory} is missing or not writable",
-                  file=sys.stderr)
-            return 1
+    if args.json and not json_writable(args.json):
+        return 1
     torch = import_torch()
     results = run(args, torch)
     print_table(results)
-    if args.json:
-        try:
-            with open(args.json, "w", encoding="utf-8") as out:
-                json.dump(results, out, indent=2, sort_keys=True)
-                out.write("\n")
-        except OSError as err:
-            print(f"error: cannot write --json {args.json}: {err}", file=sys.stderr)
-            return 1
-        print(f"wrote {args.json}")
+    return write_json(args.json, results) if args.json else 0
+
+
+def json_writable(path):
+    """Whether the `--json` file's folder exists and is writable, saying so when not (checked
+    before measuring, so that no run is lost to a bad path)."""
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory) or not os.access(directory, os.W_OK):
+        print(f"error: --json {path}: directory {directory} is missing or not writable", file=sys.stderr)
+        return False
+    return True
+
+
+def write_json(path, data):
+    """Writes `data` as indented, key-sorted JSON to `path` (the `--json` option); returns the
+    exit code: 0, or 1 with a message when the file cannot be written."""
+    try:
+        with open(path, "w", encoding="utf-8") as out:
+            json.dump(data, out, indent=2, sort_keys=True)
+            out.write("\n")
+    except OSError as err:
+        print(f"error: cannot write --json {path}: {err}", file=sys.stderr)
+        return 1
+    print(f"wrote {path}")
     return 0
 
 

@@ -234,24 +234,12 @@ pub fn validate(net: &PolicyNet, frames: &Frames, indices: &[usize]) -> Result<O
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cavenav_core::{Action, Dtype, FeatureKind, FeatureSpec, FeatureValue};
+    use cavenav_core::{Action, Dtype, FeatureValue};
     use cavenav_policy::{ImageData, InputLayout, ModelConfig};
 
     /// A 1 x 1 x 2 image and a 1-value vector per frame: image `[t, episode]`, vector `t`.
     fn layout() -> InputLayout {
-        let config = ModelConfig {
-            image_height: 1,
-            image_width: 1,
-            image_channels: 2,
-            lidar_rays: 1,
-            conv_filters: vec![],
-            ..ModelConfig::paper()
-        };
-        let specs = [
-            FeatureSpec::new("camera", vec![1, 1, 2], Dtype::U8, FeatureKind::Image, 255.0),
-            FeatureSpec::new("lidar", vec![1], Dtype::F32, FeatureKind::Vector, 1.0),
-        ];
-        InputLayout::new(&config, &specs).unwrap()
+        crate::frames::tests::tiny_layout(Dtype::U8, 255.0)
     }
 
     fn frames(episodes: &[(u64, usize)]) -> Frames {

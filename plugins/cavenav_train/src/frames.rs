@@ -297,13 +297,13 @@ fn non_finite<'a>(specs: &'a [FeatureSpec], values: &[FeatureValue<'_>]) -> Opti
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use cavenav_core::{Dtype, FeatureKind};
     use cavenav_policy::{ImageData, ModelConfig};
 
-    #[test]
-    fn f32_images_come_back_from_the_file_as_pushed() {
+    /// A 1 x 1 x 2 image of `image` values divided by `normaliser`, and a 1-value vector.
+    pub(crate) fn tiny_layout(image: Dtype, normaliser: f32) -> InputLayout {
         let config = ModelConfig {
             image_height: 1,
             image_width: 1,
@@ -313,10 +313,15 @@ mod tests {
             ..ModelConfig::paper()
         };
         let specs = [
-            FeatureSpec::new("camera", vec![1, 1, 2], Dtype::F32, FeatureKind::Image, 2.0),
+            FeatureSpec::new("camera", vec![1, 1, 2], image, FeatureKind::Image, normaliser),
             FeatureSpec::new("lidar", vec![1], Dtype::F32, FeatureKind::Vector, 1.0),
         ];
-        let layout = InputLayout::new(&config, &specs).unwrap();
+        InputLayout::new(&config, &specs).unwrap()
+    }
+
+    #[test]
+    fn f32_images_come_back_from_the_file_as_pushed() {
+        let layout = tiny_layout(Dtype::F32, 2.0);
         let dir = tempfile::tempdir().unwrap();
         let mut frames = Frames::new(&layout, Some(dir.path())).unwrap();
         for t in 0..3 {
