@@ -44,6 +44,9 @@ fn agent(run: &mut EvalRun) -> (Pose, Lidar, Camera) {
 #[test]
 fn an_episode_senses_moves_and_reaches_the_goal() {
     let mut run = EvalRun::new(spec("oracle", 1)).unwrap();
+    // The oracle reads no sensor: this test does, and says so (else nothing is sensed).
+    run.app_mut().world_mut().resource_mut::<cavenav_sensors::SensorConsumers>().every_agent =
+        cavenav_sensors::SensorReadback::BOTH;
     // Before the first tick the agent stands at the map's start.
     let (pose, ..) = agent(&mut run);
     assert_eq!(pose.position, Vec2::new(3.5, 4.5));

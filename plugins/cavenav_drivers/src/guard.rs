@@ -3,13 +3,17 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use cavenav_core::{Action, Agent, Camera, Episode, EpisodeStatus, InEnv, Lidar, Preset, SimTick, TickSystems};
+use cavenav_core::{
+    Action, Agent, Camera, Episode, EpisodeStatus, InEnv, Lidar, Preset, SensorReadback, SimTick, TickSystems,
+};
 use rayon::prelude::*;
 
 use crate::{contact_guard, Perception};
 
-/// Marks the agents whose actions the contact guard checks.
+/// Marks the agents whose actions the contact guard checks. The guard reads both sensors of
+/// them, which it declares ([`SensorReadback::BOTH`], required with it), whoever drives.
 #[derive(Component, Clone, Copy, Debug, Default)]
+#[require(SensorReadback = SensorReadback::BOTH)]
 pub struct ContactGuard;
 
 /// The system set of [`ContactGuardPlugin`]: after [`TickSystems::Decide`], before

@@ -19,8 +19,7 @@ pub use error::GpuError;
 pub use frames::png_bytes;
 pub use layout::{AgentPose, GPU_MAX_CAMERA_HEIGHT, GPU_MAX_CAMERA_WIDTH};
 pub use plugin::{
-    cast_sensors_on_gpu, open_backend, senses_on_gpu, GpuSensorStatus, GpuSensorSystems, GpuSensorsPlugin,
-    ReadbackRules, SensorChoice,
+    cast_sensors_on_gpu, open_backend, senses_on_gpu, GpuSensorStatus, GpuSensorSystems, GpuSensorsPlugin, SensorChoice,
 };
 pub use sensors::GpuSensors;
 

@@ -3,12 +3,11 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use bevy_ecs::system::SystemParam;
 use cavenav_core::{
-    Camera, CaveMap, Driver, Drivers, Environment, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar,
-    ObservationFeatures, Pose, SensorReadback, SimTick, TickSystems,
+    Camera, CaveMap, Driver, Environment, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar, Pose, SensorReadback,
+    SimTick, TickSystems,
 };
-use cavenav_sensors::{SensorBackend, SensorConsumers, SensorSystems, SensorTables, SensorsPlugin};
+use cavenav_sensors::{SensorBackend, SensorReaders, SensorSystems, SensorTables, SensorsPlugin};
 use rayon::prelude::*;
 
 use crate::cast::{Readback, Want};
@@ -97,7 +96,7 @@ pub struct GpuSensorStatus {
 /// agent nobody reads costs its share of the dispatch and no copy, and its components are not
 /// touched (no change detection fires). A tick where nobody reads anything dispatches nothing.
 /// A consumer the rules do not know of (a frame dump, a viewer) declares itself with
-/// [`SensorReadback`] on its agents or [`SensorConsumers::every_agent`].
+/// [`SensorReadback`] on its agents or [`SensorConsumers::every_agent`](cavenav_sensors::SensorConsumers::every_agent).
 ///
 /// **Failures.** A lost or hung device, a rejected command, or a buffer the device cannot hold
 /// (out of memory, above `max_storage_buffer_binding_size`) switches [`SensorBackend`] to `Cpu`
@@ -195,26 +194,6 @@ type AgentItem<'w> = (
     Option<Mut<'w, Camera>>,
 );
 
-/// What [`cast_sensors_on_gpu`] reads to know whose sensors are consumed: the
-/// [`SensorConsumers`] rules and the App's [`ObservationFeatures`], if it has any.
-#[derive(SystemParam)]
-pub struct ReadbackRules<'w> {
-    rules: Res<'w, SensorConsumers>,
-    features: Option<Res<'w, ObservationFeatures>>,
-    drivers: Option<Res<'w, Drivers>>,
-}
-
-impl ReadbackRules<'_> {
-    /// What the driver of an agent reads (an unregistered driver: both sensors; none: nothing).
-    fn by_driver(&self, driver: Option<&Driver>) -> SensorReadback {
-        match (driver, self.drivers.as_deref()) {
-            (None, _) => SensorReadback::NONE,
-            (Some(d), Some(drivers)) => drivers.reads(d.name()),
-            (Some(_), None) => SensorReadback::BOTH,
-        }
-    }
-}
-
 /// Casts the sensors of every agent whose environment's episode is running: one upload per
 /// changed map, one dispatch, one readback of what is consumed. See [`GpuSensorsPlugin`].
 pub fn cast_sensors_on_gpu(
@@ -222,7 +201,7 @@ pub fn cast_sensors_on_gpu(
     mut backend: ResMut<SensorBackend>,
     mut status: ResMut<GpuSensorStatus>,
     tables: Res<SensorTables>,
-    consumers: ReadbackRules,
+    readers: SensorReaders,
     envs: Query<(Entity, &Environment, Ref<CaveMap>, &Episode)>,
     mut agents: Query<AgentItem>,
 ) {
@@ -234,14 +213,13 @@ pub fn cast_sensors_on_gpu(
     if lidar.is_none() && camera.is_none() {
         return;
     }
-    let everyone = consumers.rules.every_running_agent(consumers.features.as_deref());
+    let everyone = readers.everyone();
     let mut work: Vec<Work<'_>> = agents
         .iter_mut()
         .filter_map(|(env, pose, driver, declared, labelled, l, c)| {
             let (_, environment, map, episode) = envs.get(env.0).ok()?;
             (episode.status == EpisodeStatus::Running).then(|| {
-                let wanted =
-                    consumers.rules.readback(everyone, consumers.by_driver(driver), labelled, declared.copied());
+                let wanted = readers.of(everyone, driver, labelled, declared);
                 let (l, c) = (l.filter(|_| lidar.is_some()), c.filter(|_| camera.is_some()));
                 Work {
                     agent: AgentPose { map: environment.slot, pose: *pose },

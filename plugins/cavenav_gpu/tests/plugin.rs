@@ -253,7 +253,9 @@ fn app_wide_consumers_read_every_agent() {
     ];
     for setup in setups {
         let (mut on_gpu, mut on_cpu) = (test_app(Some(GpuSensors::new().unwrap())), test_app(None));
+        // The CPU systems follow the same rules: they sense only what someone reads.
         setup(&mut on_gpu);
+        setup(&mut on_cpu);
         let (a, b) = (consumers_app(&mut on_gpu, &kinds), consumers_app(&mut on_cpu, &kinds));
         tick(&mut on_gpu);
         tick(&mut on_cpu);

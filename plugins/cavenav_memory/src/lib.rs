@@ -8,7 +8,8 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use cavenav_core::{
     derive_seed, Agent, Camera, CorePlugin, Dtype, Episode, EpisodeStatus, FeatureKind, FeatureSpec, FeatureValue,
-    InEnv, Lidar, MemorySettings, OverlayCanvas, Pose, Preset, SeedStream, SensorAppExt, SimTick, TickSystems,
+    InEnv, Lidar, MemorySettings, OverlayCanvas, Pose, Preset, SeedStream, SensorAppExt, SensorReadback, SimTick,
+    TickSystems,
 };
 use glam::Vec2;
 use rayon::prelude::*;
@@ -28,8 +29,10 @@ pub const CHANNELS: usize = 4;
 pub const OVERLAY_RGB: [u8; 3] = [40, 160, 220];
 
 /// An agent's map memory: the occupancy grid of what it has sensed, where its odometry puts it,
-/// and its egocentric crop (the observation feature `memory`).
+/// and its egocentric crop (the observation feature `memory`). It reads both sensors of its
+/// agent, which it declares ([`SensorReadback::BOTH`], required with it), whoever drives.
 #[derive(Component, Clone, Debug, Default)]
+#[require(SensorReadback = SensorReadback::BOTH)]
 pub struct MapMemory {
     /// The grid; `None` until the agent's first running tick.
     pub grid: Option<OccupancyGrid>,

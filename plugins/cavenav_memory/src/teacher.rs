@@ -3,7 +3,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use cavenav_core::{Agent, Camera, Episode, ExpertLabel, InEnv, Lidar, Preset, SimTick, TickSystems};
+use cavenav_core::{Agent, Camera, Episode, ExpertLabel, InEnv, Lidar, Preset, SensorReadback, SimTick, TickSystems};
 use cavenav_drivers::OracleConfig;
 use rayon::prelude::*;
 
@@ -12,7 +12,11 @@ use crate::{explorer_action, Explorer, MapMemory, MemoryPlugin};
 
 /// The exploring expert's own state while it labels (its plan and target), apart from the
 /// [`Explorer`] of an agent it drives: a policy drives, the explorer only says what it would do.
+///
+/// It reads both sensors of its agent, which it declares ([`SensorReadback::BOTH`], required
+/// with it).
 #[derive(Component, Clone, Debug, Default)]
+#[require(SensorReadback = SensorReadback::BOTH)]
 pub struct ExplorerTeacher(pub Explorer);
 
 /// Gives every agent an [`ExpertLabel`] and keeps it up to date with the exploring expert's

@@ -42,7 +42,8 @@ use cavenav_core::{Camera, CameraSettings, CaveMap, Cell, Pose};
 use glam::Vec2;
 
 use crate::error::{positive, SensorError};
-use crate::ray::{cast_ray_dir, direction_deg, fan_offset_deg, rotate};
+use crate::fan::{cast_fan, FanOffsets};
+use crate::ray::{direction_deg, fan_offset_deg, RayHit};
 
 /// Most pixels along either side of an image.
 pub const MAX_CAMERA_SIDE: u32 = 4096;
@@ -171,6 +172,7 @@ const COLUMN_BLOCK: usize = 64;
 pub struct CameraRenderer {
     settings: CameraSettings,
     columns: Vec<Vec2>,
+    fan: FanOffsets,
     background: Vec<u8>,
     shade_steps: Vec<f32>,
     half_steps: Vec<f32>,
@@ -214,7 +216,8 @@ impl CameraRenderer {
             }));
         }
         let miss_halves = columns.iter().map(|o| slice_half_height(scale, f64::from(o.x) * range, s.height)).collect();
-        Ok(Self { settings: s.clone(), columns, background, shade_steps, half_steps, miss_halves })
+        let fan = FanOffsets::new(&columns);
+        Ok(Self { settings: s.clone(), columns, fan, background, shade_steps, half_steps, miss_halves })
     }
 
     /// The settings this renderer was built from.
@@ -265,7 +268,7 @@ impl CameraRenderer {
         // a block's row span: `2 k` and the slice colour.
         let centre2 = 2 * (s.height / 2) as i32;
         // With an even height, keys and background are symmetric (row `r` and `height - 1 - r`):
-        // the bottom half is a mirror copy of the top half.
+        // the bottom half is the top half mirrored, written with it.
         let mirrored = s.height.is_multiple_of(2);
         let computed_rows = if mirrored { s.height as usize / 2 } else { s.height as usize };
         let mut limit = [0u16; COLUMN_BLOCK * 3];
@@ -273,11 +276,14 @@ impl CameraRenderer {
         // Up to 127 rows, every key and limit fits a byte, and a vector compares 16 at a time.
         let bytes = s.height <= 127;
         let mut limit8 = [0u8; COLUMN_BLOCK * 3];
+        let mut hits = [RayHit { distance: 0.0, hit: None }; COLUMN_BLOCK];
         for (block, offsets) in self.columns.chunks(COLUMN_BLOCK).enumerate() {
             let span = offsets.len() * 3;
-            for (c, offset) in offsets.iter().enumerate() {
+            let hits = &mut hits[..offsets.len()];
+            cast_fan(map, pose.position, heading, &self.fan, block * COLUMN_BLOCK, s.max_range, hits);
+            for (c, ray) in hits.iter().enumerate() {
                 let column = block * COLUMN_BLOCK + c;
-                let (half, rgb) = self.column_slice(map, pose.position, rotate(heading, *offset), column);
+                let (half, rgb) = self.column_slice(ray, column);
                 // Half heights are at most 2048 rows: twice that fits `u16`.
                 limit[c * 3..c * 3 + 3].fill(2 * half as u16);
                 colour[c * 3..c * 3 + 3].copy_from_slice(&rgb);
@@ -289,30 +295,29 @@ impl CameraRenderer {
                 }
             }
             let first = block * COLUMN_BLOCK * 3;
-            for (r, row) in out.pixels.chunks_exact_mut(stride).take(computed_rows).enumerate() {
+            let (top, bottom) = out.pixels.split_at_mut(computed_rows * stride);
+            // The mirror row of each computed row, bottom up (none with an odd height).
+            let mut mirror = bottom.chunks_exact_mut(stride).rev().filter(|_| mirrored);
+            for (r, row) in top.chunks_exact_mut(stride).enumerate() {
                 let key = (2 * r as i32 + 1 - centre2).unsigned_abs() as u16;
                 let bg = self.background[r];
                 let row = &mut row[first..first + span];
-                if bytes {
-                    fill_span(row, key as u8, &limit8[..span], colour, bg);
-                } else {
-                    fill_span(row, key, limit, colour, bg);
+                match mirror.next() {
+                    Some(below) if bytes => {
+                        fill_spans(row, &mut below[first..first + span], key as u8, &limit8[..span], colour, bg)
+                    }
+                    Some(below) => fill_spans(row, &mut below[first..first + span], key, limit, colour, bg),
+                    None if bytes => fill_span(row, key as u8, &limit8[..span], colour, bg),
+                    None => fill_span(row, key, limit, colour, bg),
                 }
-            }
-        }
-        if mirrored {
-            let (top, bottom) = out.pixels.split_at_mut(computed_rows * stride);
-            for (row, above) in bottom.chunks_exact_mut(stride).zip(top.chunks_exact(stride).rev()) {
-                row.copy_from_slice(above);
             }
         }
     }
 
-    /// The half height and colour of column `column`'s slice (black, at the max range, where the
-    /// ray hits nothing).
+    /// The half height and colour of column `column`'s slice from its ray (black, at the max
+    /// range, where the ray hits nothing).
     #[inline]
-    fn column_slice(&self, map: &CaveMap, origin: Vec2, dir: Vec2, column: usize) -> (u32, [u8; 3]) {
-        let ray = cast_ray_dir(map, origin, dir, self.settings.max_range);
+    fn column_slice(&self, ray: &RayHit, column: usize) -> (u32, [u8; 3]) {
         let Some(hit) = ray.hit else { return (self.miss_halves[column], [0; 3]) };
         let s = &self.settings;
         let full = full_half_height(s.height) as usize;
@@ -337,6 +342,16 @@ fn fill_span<T: Copy + PartialOrd>(row: &mut [u8], key: T, limit: &[T], colour: 
     }
 }
 
+/// [`fill_span`] into a row and its mirror row at once.
+#[inline]
+fn fill_spans<T: Copy + PartialOrd>(row: &mut [u8], mirror: &mut [u8], key: T, limit: &[T], colour: &[u8], bg: u8) {
+    for (((px, below), l), c) in row.iter_mut().zip(mirror.iter_mut()).zip(limit).zip(colour) {
+        let v = if key < *l { *c } else { bg };
+        *px = v;
+        *below = v;
+    }
+}
+
 /// Renders one frame from `pose` into `out` (see [`CameraRenderer::render`]). Builds the tables
 /// on every call: for repeated frames keep a [`CameraRenderer`].
 pub fn render_camera(map: &CaveMap, pose: &Pose, s: &CameraSettings, out: &mut Camera) -> Result<(), SensorError> {
@@ -347,7 +362,7 @@ pub fn render_camera(map: &CaveMap, pose: &Pose, s: &CameraSettings, out: &mut C
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ray::{cast_ray, tests::map_with};
+    use crate::ray::{cast_ray, cast_ray_dir, rotate, tests::map_with};
 
     fn paper() -> CameraSettings {
         CameraSettings::default()

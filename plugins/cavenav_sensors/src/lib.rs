@@ -3,6 +3,7 @@
 pub mod authors;
 mod camera;
 mod error;
+pub mod fan;
 mod lidar;
 mod plugin;
 pub mod ray;
@@ -16,7 +17,7 @@ pub use error::SensorError;
 pub use lidar::{scan_lidar, LidarScanner, MAX_LIDAR_RAYS};
 pub use plugin::{
     cast_lidar_rays, prepare_sensor_tables, render_cameras, senses_on_cpu, SensorBackend, SensorConsumers,
-    SensorSystems, SensorTables, SensorsPlugin,
+    SensorReaders, SensorSystems, SensorTables, SensorsPlugin,
 };
 pub use ray::{cast_ray, cast_ray_dir, direction_deg, Face, Hit, RayHit};
 

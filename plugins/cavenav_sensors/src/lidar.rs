@@ -4,7 +4,11 @@ use cavenav_core::{CaveMap, Cell, Lidar, LidarSettings, Pose};
 use glam::Vec2;
 
 use crate::error::{positive, SensorError};
-use crate::ray::{cast_ray_dir, direction_deg, fan_offset_deg, rotate};
+use crate::fan::{cast_fan, FanOffsets, LANES};
+
+/// Rays cast per call of the fan caster (a whole number of lane groups).
+const GROUP: usize = 16 * LANES;
+use crate::ray::{direction_deg, fan_offset_deg, RayHit};
 
 /// Most rays a scanner accepts.
 pub const MAX_LIDAR_RAYS: u32 = 1 << 16;
@@ -18,7 +22,7 @@ pub const MAX_LIDAR_RAYS: u32 = 1 << 16;
 #[derive(Clone, Debug, PartialEq)]
 pub struct LidarScanner {
     settings: LidarSettings,
-    offsets: Vec<Vec2>,
+    fan: FanOffsets,
 }
 
 impl LidarScanner {
@@ -31,9 +35,9 @@ impl LidarScanner {
             return Err(SensorError::invalid("lidar.fov_deg", settings.fov_deg, "must be in [0, 360]"));
         }
         positive("lidar.max_range", settings.max_range)?;
-        let offsets =
+        let offsets: Vec<Vec2> =
             (0..settings.rays).map(|i| direction_deg(fan_offset_deg(i, settings.rays, settings.fov_deg))).collect();
-        Ok(Self { settings: settings.clone(), offsets })
+        Ok(Self { settings: settings.clone(), fan: FanOffsets::new(&offsets) })
     }
 
     /// The settings this scanner was built from.
@@ -44,22 +48,26 @@ impl LidarScanner {
     /// Unit vector of each ray's offset from the heading, index 0 leftmost (what a GPU backend
     /// uploads to match this scanner).
     pub fn offsets(&self) -> &[Vec2] {
-        &self.offsets
+        self.fan.offsets()
     }
 
     /// Scans from `pose` into `out`, reusing its allocations: `ranges[i]` is the distance in
     /// cells to the first blocking cell along ray `i` (capped at the max range), `hit_goal[i]`
     /// whether that cell is the goal.
     pub fn scan(&self, map: &CaveMap, pose: &Pose, out: &mut Lidar) {
-        let n = self.offsets.len();
+        let n = self.fan.len();
         out.ranges.resize(n, 0.0);
         out.hit_goal.resize(n, false);
         let heading = direction_deg(pose.heading_deg);
-        let rays = self.offsets.iter().zip(out.ranges.iter_mut().zip(out.hit_goal.iter_mut()));
-        for (offset, (range, goal)) in rays {
-            let hit = cast_ray_dir(map, pose.position, rotate(heading, *offset), self.settings.max_range);
-            *range = hit.distance;
-            *goal = hit.kind() == Some(Cell::Goal);
+        let mut hits = [RayHit { distance: 0.0, hit: None }; GROUP];
+        let rays = out.ranges.chunks_mut(GROUP).zip(out.hit_goal.chunks_mut(GROUP));
+        for (i, (ranges, goals)) in rays.enumerate() {
+            let hits = &mut hits[..ranges.len()];
+            cast_fan(map, pose.position, heading, &self.fan, i * GROUP, self.settings.max_range, hits);
+            for ((range, goal), hit) in ranges.iter_mut().zip(goals.iter_mut()).zip(hits.iter()) {
+                *range = hit.distance;
+                *goal = hit.kind() == Some(Cell::Goal);
+            }
         }
     }
 }

@@ -3,9 +3,10 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemParam;
 use cavenav_core::{
-    Camera, CameraSettings, CaveMap, CorePlugin, Episode, EpisodeStatus, InEnv, Lidar, LidarSettings,
-    ObservationFeatures, Pose, Preset, SensorReadback, SimTick, TickSystems,
+    Camera, CameraSettings, CaveMap, CorePlugin, Driver, Drivers, Episode, EpisodeStatus, ExpertLabel, InEnv, Lidar,
+    LidarSettings, ObservationFeatures, Pose, Preset, SensorReadback, SimTick, TickSystems,
 };
 use rayon::prelude::*;
 
@@ -88,6 +89,41 @@ impl SensorConsumers {
     }
 }
 
+/// Whose sensors are read this tick, by the [`SensorConsumers`] rules: what every backend
+/// asks before it senses or copies back an agent's readings.
+#[derive(SystemParam)]
+pub struct SensorReaders<'w> {
+    rules: Res<'w, SensorConsumers>,
+    features: Option<Res<'w, ObservationFeatures>>,
+    drivers: Option<Res<'w, Drivers>>,
+}
+
+impl SensorReaders<'_> {
+    /// What is read of every running agent ([`SensorConsumers::every_running_agent`]).
+    pub fn everyone(&self) -> SensorReadback {
+        self.rules.every_running_agent(self.features.as_deref())
+    }
+
+    /// What is read of one agent (`everyone` from [`Self::everyone`]): its driver's reads (an
+    /// unregistered driver: both sensors; no driver: none), both if it carries an
+    /// [`ExpertLabel`], and its own [`SensorReadback`] declaration
+    /// ([`SensorConsumers::readback`]).
+    pub fn of(
+        &self,
+        everyone: SensorReadback,
+        driver: Option<&Driver>,
+        labelled: bool,
+        declared: Option<&SensorReadback>,
+    ) -> SensorReadback {
+        let by_driver = match (driver, self.drivers.as_deref()) {
+            (None, _) => SensorReadback::NONE,
+            (Some(d), Some(drivers)) => drivers.reads(d.name()),
+            (Some(_), None) => SensorReadback::BOTH,
+        };
+        self.rules.readback(everyone, by_driver, labelled, declared.copied())
+    }
+}
+
 /// The sensors' tables built from the [`Preset`]'s `lidar` and `camera` settings, rebuilt by
 /// [`prepare_sensor_tables`] whenever those change. Settings the sensors cannot use hold the
 /// error instead (logged once), and that sensor is skipped until the preset is fixed.
@@ -136,8 +172,11 @@ fn build_logged<S, T>(settings: &S, build: fn(&S) -> Result<T, SensorError>, wha
 ///   changed;
 /// - [`cast_lidar_rays`] and [`render_cameras`], only under [`SensorBackend::Cpu`]
 ///   ([`senses_on_cpu`]): fill the [`Lidar`] and [`Camera`] of every agent whose environment's
-///   episode is running, consumed or not ([`SensorReadback`] / [`SensorConsumers`] matter only
-///   to backends that copy readings back from elsewhere).
+///   episode is running and whose reading someone reads ([`SensorReaders`]: its driver, an
+///   expert label, the recorder's features, its own [`SensorReadback`], or
+///   [`SensorConsumers::every_agent`]). A reading nobody reads is not computed (the oracle
+///   reads neither sensor): its component keeps what it held. A system that reads [`Lidar`] or
+///   [`Camera`] of agents the rules do not cover declares it, as the GPU backend also needs.
 ///
 /// [`prepare_sensor_tables`] is in [`SensorSystems::Prepare`], the casts in
 /// [`SensorSystems::Cast`]. Third-party sensors add their own systems to
@@ -192,29 +231,45 @@ fn running_map<'a>(envs: &'a Query<(&CaveMap, &Episode)>, env: &InEnv) -> Option
     (episode.status == EpisodeStatus::Running).then_some(map)
 }
 
-/// Scans the [`Lidar`] of every agent whose environment's episode is running, in parallel
-/// (scheduled under [`SensorBackend::Cpu`] only).
+/// An agent as the CPU systems see it: where it is, who reads its sensors, and one reading.
+type Sensed<'w, R> =
+    (&'w InEnv, &'w Pose, Option<&'w Driver>, Option<&'w SensorReadback>, Has<ExpertLabel>, Mut<'w, R>);
+
+/// Scans the [`Lidar`] of every agent whose environment's episode is running and whose LiDAR
+/// someone reads ([`SensorReaders`]), in parallel (scheduled under [`SensorBackend::Cpu`]
+/// only).
 pub fn cast_lidar_rays(
     tables: Res<SensorTables>,
+    readers: SensorReaders,
     envs: Query<(&CaveMap, &Episode)>,
-    mut agents: Query<(&InEnv, &Pose, &mut Lidar)>,
+    mut agents: Query<Sensed<'_, Lidar>>,
 ) {
     let Ok(scanner) = tables.lidar() else { return };
-    let mut work: Vec<_> =
-        agents.iter_mut().filter_map(|(env, pose, lidar)| Some((running_map(&envs, env)?, pose, lidar))).collect();
+    let everyone = readers.everyone();
+    let mut work: Vec<_> = agents
+        .iter_mut()
+        .filter(|(_, _, driver, declared, labelled, _)| readers.of(everyone, *driver, *labelled, *declared).lidar)
+        .filter_map(|(env, pose, _, _, _, lidar)| Some((running_map(&envs, env)?, pose, lidar)))
+        .collect();
     work.par_iter_mut().with_min_len(MIN_AGENTS_PER_TASK).for_each(|(map, pose, lidar)| scanner.scan(map, pose, lidar));
 }
 
-/// Renders the [`Camera`] of every agent whose environment's episode is running, in parallel
-/// (scheduled under [`SensorBackend::Cpu`] only).
+/// Renders the [`Camera`] of every agent whose environment's episode is running and whose
+/// camera someone reads ([`SensorReaders`]), in parallel (scheduled under
+/// [`SensorBackend::Cpu`] only).
 pub fn render_cameras(
     tables: Res<SensorTables>,
+    readers: SensorReaders,
     envs: Query<(&CaveMap, &Episode)>,
-    mut agents: Query<(&InEnv, &Pose, &mut Camera)>,
+    mut agents: Query<Sensed<'_, Camera>>,
 ) {
     let Ok(renderer) = tables.camera() else { return };
-    let mut work: Vec<_> =
-        agents.iter_mut().filter_map(|(env, pose, camera)| Some((running_map(&envs, env)?, pose, camera))).collect();
+    let everyone = readers.everyone();
+    let mut work: Vec<_> = agents
+        .iter_mut()
+        .filter(|(_, _, driver, declared, labelled, _)| readers.of(everyone, *driver, *labelled, *declared).camera)
+        .filter_map(|(env, pose, _, _, _, camera)| Some((running_map(&envs, env)?, pose, camera)))
+        .collect();
     work.par_iter_mut()
         .with_min_len(MIN_AGENTS_PER_TASK)
         .for_each(|(map, pose, camera)| renderer.render(map, pose, camera));
@@ -254,8 +309,13 @@ mod tests {
         app.world_mut().spawn((Environment { slot }, cave(), episode)).id()
     }
 
+    /// An agent whose sensors it reads itself.
     fn spawn_agent(app: &mut App, env: Entity, pose: Pose) -> Entity {
-        app.world_mut().spawn((Agent, InEnv(env), pose, Lidar::default(), Camera::default())).id()
+        spawn_reader(app, env, pose, SensorReadback::BOTH)
+    }
+
+    fn spawn_reader(app: &mut App, env: Entity, pose: Pose, reads: SensorReadback) -> Entity {
+        app.world_mut().spawn((Agent, InEnv(env), pose, Lidar::default(), Camera::default(), reads)).id()
     }
 
     fn pose(i: u32) -> Pose {
@@ -357,6 +417,40 @@ mod tests {
         assert!(one.iter().all(|(_, l, c)| l.ranges.len() == 20 && c.pixels.len() == 64 * 64 * 3));
         assert_eq!(one, run(4));
     }
+
+    #[test]
+    fn only_what_someone_reads_is_sensed() {
+        let mut app = test_app();
+        let env = spawn_env(&mut app, 0, EpisodeStatus::Running);
+        let nobody = app.world_mut().spawn((Agent, InEnv(env), pose(6), Lidar::default(), Camera::default())).id();
+        let lidar_only = spawn_reader(&mut app, env, pose(7), SensorReadback::LIDAR);
+        let camera_only = spawn_reader(&mut app, env, pose(8), SensorReadback::CAMERA);
+        tick(&mut app);
+        let sensed = |app: &App, agent| {
+            let w = app.world();
+            (w.get::<Lidar>(agent).unwrap().ranges.len(), w.get::<Camera>(agent).unwrap().pixels.len())
+        };
+        let image = 64 * 64 * 3;
+        assert_eq!(sensed(&app, nobody), (0, 0), "no driver, no declaration: nobody reads it");
+        assert_eq!(sensed(&app, lidar_only), (20, 0));
+        assert_eq!(sensed(&app, camera_only), (0, image));
+        // A driver that reads both (unknown to the App's registry: taken to read both), an expert
+        // label, and an App-wide consumer each make the readings computed.
+        let driven = app.world_mut().spawn((Agent, InEnv(env), pose(9), Lidar::default(), Camera::default())).id();
+        cavenav_core::DriverAppExt::add_driver::<Marker>(&mut app, "reader", SensorReadback::BOTH);
+        cavenav_core::set_driver(app.world_mut(), driven, "reader").unwrap();
+        app.world_mut().entity_mut(lidar_only).insert(cavenav_core::ExpertLabel::default());
+        tick(&mut app);
+        assert_eq!(sensed(&app, driven), (20, image));
+        assert_eq!(sensed(&app, lidar_only), (20, image), "labelled: the labeller reads both");
+        assert_eq!(sensed(&app, nobody), (0, 0));
+        app.world_mut().resource_mut::<SensorConsumers>().every_agent = SensorReadback::BOTH;
+        tick(&mut app);
+        assert_eq!(sensed(&app, nobody), (20, image));
+    }
+
+    #[derive(Component, Default)]
+    struct Marker;
 
     #[test]
     fn the_cpu_systems_skip_themselves_under_another_backend() {
