@@ -16,7 +16,7 @@ use cavenav_core::{CaveMap, Cell};
 use glam::{IVec2, Vec2};
 use wide::{f32x4, i32x4, u32x4};
 
-use crate::ray::{cast_ray_dir, rotate, Face, Hit, RayHit};
+use crate::ray::{cast_ray_dir, floor_i32, rotate, Face, Grid, Hit, RayHit};
 
 /// Rays walked side by side.
 pub const LANES: usize = 4;
@@ -79,7 +79,7 @@ pub fn cast_fan(
         return;
     }
     let max_range = if max_range > 0.0 { max_range } else { 0.0 };
-    let grid = Grid { cells: map.cells(), width: map.width(), height: map.height() };
+    let grid = Grid::of(map);
     let out_len = out.len().min(fan.len().saturating_sub(first));
     let group = first / LANES;
     let groups = fan.x.iter().skip(group).zip(fan.y.iter().skip(group)).zip(out[..out_len].chunks_mut(LANES));
@@ -88,24 +88,6 @@ pub fn cast_fan(
         let dy = f32x4::splat(heading.y) * ox + f32x4::splat(heading.x) * oy;
         Lanes::new(origin, cell, dx, dy, max_range, out).walk(&grid, max_range, out);
     }
-}
-
-/// `x.floor() as i32` (saturating) for finite `x`, as the one-ray walk computes it.
-#[inline]
-fn floor_i32(x: f32) -> i32 {
-    let t = x as i32;
-    if (t as f32) > x {
-        t.saturating_sub(1)
-    } else {
-        t
-    }
-}
-
-/// The map's cells; outside the grid is wall.
-struct Grid<'a> {
-    cells: &'a [Cell],
-    width: u32,
-    height: u32,
 }
 
 impl Grid<'_> {
@@ -120,16 +102,6 @@ impl Grid<'_> {
         let index = (inside & (y * w + x)).to_array();
         let loaded = i32x4::new(index.map(|i| self.cells.get(i as usize).map_or(Cell::Wall, |c| *c) as i32));
         inside.select(loaded, i32x4::splat(Cell::Wall as i32))
-    }
-
-    #[inline]
-    fn get(&self, x: i32, y: i32) -> Cell {
-        let (x, y) = (x as u32, y as u32);
-        if x < self.width && y < self.height {
-            self.cells[y as usize * self.width as usize + x as usize]
-        } else {
-            Cell::Wall
-        }
     }
 }
 
@@ -245,7 +217,7 @@ impl Lanes {
                     } else {
                         let cell = IVec2::new(xs[l], ys[l]);
                         let face = if along_x & (1 << l) != 0 { Face::Vertical } else { Face::Horizontal };
-                        RayHit { distance: ts[l], hit: Some(Hit { cell, kind: grid.get(cell.x, cell.y), face }) }
+                        RayHit { distance: ts[l], hit: Some(Hit { cell, kind: grid.get(cell), face }) }
                     };
                 }
                 self.walking &= !stops;
@@ -278,14 +250,9 @@ impl Lanes {
                 ended[l] = true;
                 continue;
             }
-            let (x, y, dx, dy) = (cx[l], cy[l], sx[l], sy[l]);
-            let candidates = [IVec2::new(x + dx, y), IVec2::new(x, y + dy), IVec2::new(x + dx, y + dy)];
-            let kinds = candidates.map(|c| grid.get(c.x, c.y));
-            let pick =
-                kinds.iter().position(|k| *k == Cell::Goal).or_else(|| kinds.iter().position(|k| k.blocks_rays()));
-            if let Some(i) = pick {
-                out[l] =
-                    RayHit { distance: t, hit: Some(Hit { cell: candidates[i], kind: kinds[i], face: Face::Corner }) };
+            let (dx, dy) = (sx[l], sy[l]);
+            if let Some(hit) = grid.corner_hit(IVec2::new(cx[l], cy[l]), IVec2::new(dx, dy), t) {
+                out[l] = hit;
                 ended[l] = true;
                 continue;
             }

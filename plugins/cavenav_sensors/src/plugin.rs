@@ -235,6 +235,22 @@ fn running_map<'a>(envs: &'a Query<(&CaveMap, &Episode)>, env: &InEnv) -> Option
 type Sensed<'w, R> =
     (&'w InEnv, &'w Pose, Option<&'w Driver>, Option<&'w SensorReadback>, Has<ExpertLabel>, Mut<'w, R>);
 
+/// The agents of running episodes whose reading `R` someone reads (`wanted` picks that sensor
+/// of a [`SensorReadback`]), with their map and pose.
+fn read_and_running<'a, R: Component<Mutability = bevy_ecs::component::Mutable>>(
+    readers: &SensorReaders,
+    envs: &'a Query<(&CaveMap, &Episode)>,
+    agents: &'a mut Query<Sensed<'_, R>>,
+    wanted: fn(SensorReadback) -> bool,
+) -> Vec<(&'a CaveMap, &'a Pose, Mut<'a, R>)> {
+    let everyone = readers.everyone();
+    agents
+        .iter_mut()
+        .filter(|(_, _, driver, declared, labelled, _)| wanted(readers.of(everyone, *driver, *labelled, *declared)))
+        .filter_map(|(env, pose, _, _, _, reading)| Some((running_map(envs, env)?, pose, reading)))
+        .collect()
+}
+
 /// Scans the [`Lidar`] of every agent whose environment's episode is running and whose LiDAR
 /// someone reads ([`SensorReaders`]), in parallel (scheduled under [`SensorBackend::Cpu`]
 /// only).
@@ -245,12 +261,7 @@ pub fn cast_lidar_rays(
     mut agents: Query<Sensed<'_, Lidar>>,
 ) {
     let Ok(scanner) = tables.lidar() else { return };
-    let everyone = readers.everyone();
-    let mut work: Vec<_> = agents
-        .iter_mut()
-        .filter(|(_, _, driver, declared, labelled, _)| readers.of(everyone, *driver, *labelled, *declared).lidar)
-        .filter_map(|(env, pose, _, _, _, lidar)| Some((running_map(&envs, env)?, pose, lidar)))
-        .collect();
+    let mut work = read_and_running(&readers, &envs, &mut agents, |r| r.lidar);
     work.par_iter_mut().with_min_len(MIN_AGENTS_PER_TASK).for_each(|(map, pose, lidar)| scanner.scan(map, pose, lidar));
 }
 
@@ -264,12 +275,7 @@ pub fn render_cameras(
     mut agents: Query<Sensed<'_, Camera>>,
 ) {
     let Ok(renderer) = tables.camera() else { return };
-    let everyone = readers.everyone();
-    let mut work: Vec<_> = agents
-        .iter_mut()
-        .filter(|(_, _, driver, declared, labelled, _)| readers.of(everyone, *driver, *labelled, *declared).camera)
-        .filter_map(|(env, pose, _, _, _, camera)| Some((running_map(&envs, env)?, pose, camera)))
-        .collect();
+    let mut work = read_and_running(&readers, &envs, &mut agents, |r| r.camera);
     work.par_iter_mut()
         .with_min_len(MIN_AGENTS_PER_TASK)
         .for_each(|(map, pose, camera)| renderer.render(map, pose, camera));

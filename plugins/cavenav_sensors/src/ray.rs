@@ -172,18 +172,10 @@ pub fn cast_ray_dir(map: &CaveMap, origin: Vec2, dir: Vec2, max_range: f32) -> R
             if t > max_range {
                 return RayHit::miss(max_range);
             }
-            let candidates = [
-                IVec2::new(cell.x + x.step, cell.y),
-                IVec2::new(cell.x, cell.y + y.step),
-                IVec2::new(cell.x + x.step, cell.y + y.step),
-            ];
-            let kinds = candidates.map(|c| grid.get(c));
-            let pick =
-                kinds.iter().position(|k| *k == Cell::Goal).or_else(|| kinds.iter().position(|k| k.blocks_rays()));
-            if let Some(i) = pick {
-                return RayHit::at(t, candidates[i], kinds[i], Face::Corner);
+            if let Some(hit) = grid.corner_hit(cell, IVec2::new(x.step, y.step), t) {
+                return hit;
             }
-            cell = candidates[2];
+            cell += IVec2::new(x.step, y.step);
             x.advance();
             y.advance();
             continue;
@@ -217,7 +209,7 @@ pub fn cast_ray_dir(map: &CaveMap, origin: Vec2, dir: Vec2, max_range: f32) -> R
 /// `x.floor() as i32` (saturating) for finite `x`, without `floor` (a libm call on baseline
 /// x86-64).
 #[inline]
-fn floor_i32(x: f32) -> i32 {
+pub(crate) fn floor_i32(x: f32) -> i32 {
     let t = x as i32;
     if (t as f32) > x {
         t.saturating_sub(1)
@@ -227,27 +219,39 @@ fn floor_i32(x: f32) -> i32 {
 }
 
 /// The map's cells with one bounds check per lookup.
-struct Grid<'a> {
-    cells: &'a [Cell],
-    width: u32,
-    height: u32,
+pub(crate) struct Grid<'a> {
+    pub(crate) cells: &'a [Cell],
+    pub(crate) width: u32,
+    pub(crate) height: u32,
 }
 
 impl<'a> Grid<'a> {
     #[inline]
-    fn of(map: &'a CaveMap) -> Self {
+    pub(crate) fn of(map: &'a CaveMap) -> Self {
         Self { cells: map.cells(), width: map.width(), height: map.height() }
     }
 
     /// Same as [`CaveMap::get`]: outside the grid is wall (negative coordinates wrap to huge).
     #[inline]
-    fn get(&self, c: IVec2) -> Cell {
+    pub(crate) fn get(&self, c: IVec2) -> Cell {
         let (x, y) = (c.x as u32, c.y as u32);
         if x < self.width && y < self.height {
             self.cells[y as usize * self.width as usize + x as usize]
         } else {
             Cell::Wall
         }
+    }
+    /// A ray from `cell` reaching, at `t`, the corner ahead along `step` (both axes at once):
+    /// stopped there if any of the three cells that meet at it ahead blocks, reporting the
+    /// first goal, else the first wall, of (the cell across the vertical edge, the one across
+    /// the horizontal edge, the diagonal one); `None` when all three are free (the walk goes on
+    /// into the diagonal cell).
+    #[cold]
+    pub(crate) fn corner_hit(&self, cell: IVec2, step: IVec2, t: f32) -> Option<RayHit> {
+        let candidates = [cell + IVec2::new(step.x, 0), cell + IVec2::new(0, step.y), cell + step];
+        let kinds = candidates.map(|c| self.get(c));
+        let pick = kinds.iter().position(|k| *k == Cell::Goal).or_else(|| kinds.iter().position(|k| k.blocks_rays()));
+        pick.map(|i| RayHit::at(t, candidates[i], kinds[i], Face::Corner))
     }
 }
 
