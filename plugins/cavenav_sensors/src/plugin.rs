@@ -63,7 +63,7 @@ impl Default for SensorConsumers {
 }
 
 impl SensorConsumers {
-    /// Every sensor of every agent is read (what the CPU backend computes anyway).
+    /// Every sensor of every running agent is read: both backends sense all of them.
     pub fn everything() -> Self {
         Self { every_agent: SensorReadback::BOTH, ..Self::default() }
     }
