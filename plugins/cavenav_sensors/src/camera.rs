@@ -171,7 +171,7 @@ const COLUMN_BLOCK: usize = 64;
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraRenderer {
     settings: CameraSettings,
-    columns: Vec<Vec2>,
+    /// The columns' ray offsets from the heading (see [`Self::column_offsets`]).
     fan: FanOffsets,
     background: Vec<u8>,
     shade_steps: Vec<f32>,
@@ -217,7 +217,7 @@ impl CameraRenderer {
         }
         let miss_halves = columns.iter().map(|o| slice_half_height(scale, f64::from(o.x) * range, s.height)).collect();
         let fan = FanOffsets::new(&columns);
-        Ok(Self { settings: s.clone(), columns, fan, background, shade_steps, half_steps, miss_halves })
+        Ok(Self { settings: s.clone(), fan, background, shade_steps, half_steps, miss_halves })
     }
 
     /// The settings this renderer was built from.
@@ -228,7 +228,7 @@ impl CameraRenderer {
     /// Unit vector of each column's ray offset from the heading, column 0 leftmost; `x` is the
     /// cosine used for the perpendicular distance.
     pub fn column_offsets(&self) -> &[Vec2] {
-        &self.columns
+        self.fan.offsets()
     }
 
     /// The background column: the grey value of each row, top to bottom, shared by every column.
@@ -277,7 +277,7 @@ impl CameraRenderer {
         let bytes = s.height <= 127;
         let mut limit8 = [0u8; COLUMN_BLOCK * 3];
         let mut hits = [RayHit { distance: 0.0, hit: None }; COLUMN_BLOCK];
-        for (block, offsets) in self.columns.chunks(COLUMN_BLOCK).enumerate() {
+        for (block, offsets) in self.column_offsets().chunks(COLUMN_BLOCK).enumerate() {
             let span = offsets.len() * 3;
             let hits = &mut hits[..offsets.len()];
             cast_fan(map, pose.position, heading, &self.fan, block * COLUMN_BLOCK, s.max_range, hits);
@@ -323,7 +323,7 @@ impl CameraRenderer {
         let full = full_half_height(s.height) as usize;
         let d = ray.distance;
         // The guesses: the slice's half height and shade in `f32` (saturating casts).
-        let half_guess = (0.5 * s.wall_scale / (self.columns[column].x * d) + 0.5) as u32;
+        let half_guess = (0.5 * s.wall_scale / (self.column_offsets()[column].x * d) + 0.5) as u32;
         let half = steps_reached_near(&self.half_steps[column * full..(column + 1) * full], d, half_guess);
         let shade_guess = (255.0 - 255.0 * d / s.max_range) as u32;
         // At most 255 steps.

@@ -5,10 +5,10 @@ use glam::Vec2;
 
 use crate::error::{positive, SensorError};
 use crate::fan::{cast_fan, FanOffsets, LANES};
+use crate::ray::{direction_deg, fan_offset_deg, RayHit};
 
 /// Rays cast per call of the fan caster (a whole number of lane groups).
 const GROUP: usize = 16 * LANES;
-use crate::ray::{direction_deg, fan_offset_deg, RayHit};
 
 /// Most rays a scanner accepts.
 pub const MAX_LIDAR_RAYS: u32 = 1 << 16;

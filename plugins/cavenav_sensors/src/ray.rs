@@ -241,6 +241,7 @@ impl<'a> Grid<'a> {
             Cell::Wall
         }
     }
+
     /// A ray from `cell` reaching, at `t`, the corner ahead along `step` (both axes at once):
     /// stopped there if any of the three cells that meet at it ahead blocks, reporting the
     /// first goal, else the first wall, of (the cell across the vertical edge, the one across
